@@ -1,0 +1,55 @@
+# bevlab: every target that needs the environment depends on .venv/.installed, which is
+# rebuilt only when pyproject.toml changes. `make train` and `make test` set everything up.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+DEVICE ?= cpu
+PROFILE ?= quick
+SWEEP ?= sequence_length
+export WANDB_MODE ?= offline
+export PYTHONHASHSEED := 0
+
+.PHONY: install train test test-all bench reproduce-tables sweep lint format preview clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+train: $(STAMP)
+	$(PY) src/train.py $(ARGS)
+
+test: $(STAMP)
+	$(PY) -m pytest -m "not slow" -q $(ARGS)
+
+test-all: $(STAMP)
+	$(PY) -m pytest -q $(ARGS)
+
+bench: $(STAMP)
+	$(PY) -m bevlab.bench --device $(DEVICE) $(ARGS)
+
+preview: $(STAMP)
+	$(PY) -m bevlab.world.preview $(ARGS)
+
+reproduce-tables: $(STAMP)
+	@echo "reproduce-tables: not built yet (the report package, issue 'make reproduce-tables', is missing)" >&2; exit 2
+
+sweep: $(STAMP)
+	@echo "sweep: not built yet (the Optuna driver src/sweep.py, issue 'Sweeps', is missing)" >&2; exit 2
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests
+	$(VENV)/bin/ruff format --check src tests
+
+format: $(STAMP)
+	$(VENV)/bin/ruff check --fix src tests
+	$(VENV)/bin/ruff format src tests
+
+clean:
+	rm -rf $(VENV) outputs .pytest_cache .ruff_cache build *.egg-info src/*.egg-info
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,11 @@
+defaults:
+  - paths: default
+  - hydra: default
+  - trainer: cpu
+  - logger: csv
+  - profile: quick
+  - _self_
+
+task_name: eval
+seed: 0
+ckpt_path: null

@@ -1,0 +1,11 @@
+# The main job: RendBEV (no BEV labels) on the embedded synthetic world.
+defaults:
+  - paths: default
+  - hydra: default
+  - trainer: cpu
+  - logger: csv
+  - profile: quick
+  - _self_
+
+task_name: train
+seed: 0
