@@ -4,6 +4,7 @@ defaults:
   - hydra: default
   - trainer: cpu
   - logger: csv
+  - dataset: synthetic_nuscenes
   - profile: quick
   - _self_
 

@@ -1,0 +1,13 @@
+# @package _global_
+# The thesis' sizes, for a GPU: larger images and datasets, long schedules.
+profile:
+  name: full
+dataset:
+  world:
+    width: 448
+    height: 252
+    frames: 20
+    splits:
+      train: {towns: 200, sequences_per_town: 6}
+      val: {towns: 20, sequences_per_town: 5}
+      test: {towns: 20, sequences_per_town: 5}

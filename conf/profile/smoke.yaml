@@ -1,0 +1,13 @@
+# @package _global_
+# Seconds: tiny images and datasets, a few steps. For tests and CI.
+profile:
+  name: smoke
+dataset:
+  world:
+    width: 64
+    height: 32
+    frames: 4
+    splits:
+      train: {towns: 1, sequences_per_town: 2}
+      val: {towns: 1, sequences_per_town: 1}
+      test: {towns: 1, sequences_per_town: 1}

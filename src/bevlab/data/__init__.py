@@ -1,0 +1,1 @@
+"""Datasets: on-disk encodings, adapters, sequence sampling, label fractions, datamodules."""

@@ -1,0 +1,86 @@
+"""On-disk encodings shared by every dataset (see DESIGN.md, "Labels").
+
+* Multilabel BEV labels: C boolean masks bit-packed into one 16-bit grayscale PNG,
+  bit c for class c and bit C meaning *invalid* (the PON encoding; C <= 15).
+* Multiclass labels: uint8 ids, 255 = ignore.
+* Depth: uint16 PNG of z-depth * scale (bevlab writes scale 256, KITTI-style; 0 = no
+  depth); the scale is stated in each dataset's metadata, never guessed.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+from PIL import Image
+
+DEPTH_SCALE = 256.0
+
+
+def encode_multilabel(labels: torch.Tensor, valid: torch.Tensor) -> np.ndarray:
+    """(C, H, W) bool + (H, W) bool valid -> (H, W) uint16 with bit C = invalid."""
+    C = labels.shape[0]
+    if C > 15:
+        raise ValueError(f"the PON encoding holds at most 15 classes, got {C}")
+    weights = (2 ** torch.arange(C, dtype=torch.int32))[:, None, None]
+    packed = (labels.to(torch.int32) * weights).sum(0) + (~valid).to(torch.int32) * (2**C)
+    return packed.numpy().astype(np.uint16)
+
+
+def decode_multilabel(packed: np.ndarray, num_classes: int, path: str | os.PathLike = "<array>"):
+    """(H, W) uint16 -> labels (C, H, W) bool and valid (H, W) bool.
+
+    Raises ValueError naming ``path`` if bits beyond the invalid bit are set.
+    """
+    p = torch.from_numpy(packed.astype(np.int32))
+    if (p >> (num_classes + 1)).any():
+        raise ValueError(f"{path}: label bits beyond the {num_classes} classes and the invalid bit are set")
+    bits = (p[None] >> torch.arange(num_classes + 1)[:, None, None]) & 1
+    return bits[:num_classes].bool(), ~bits[num_classes].bool()
+
+
+def encode_depth(depth: torch.Tensor, scale: float = DEPTH_SCALE) -> np.ndarray:
+    """(H, W) metres -> uint16 (0 = no depth); values clipped to the uint16 range."""
+    return (depth * scale + 0.5).clamp(0, 65535).to(torch.int32).numpy().astype(np.uint16)
+
+
+def decode_depth(raw: np.ndarray, scale: float) -> torch.Tensor:
+    """uint16 (H, W) -> metres float32 (0 = no depth)."""
+    return torch.from_numpy(raw.astype(np.float32) / scale)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write to a temporary file beside ``path`` and rename: readers see all or nothing."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_png(path: Path, array: np.ndarray) -> None:
+    """Write uint8 (H, W[, 3]) or uint16 (H, W) PNG atomically (deterministic bytes)."""
+    import io
+
+    buf = io.BytesIO()
+    Image.fromarray(array).save(buf, format="PNG", optimize=False, compress_level=6)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def read_png(path: Path) -> np.ndarray:
+    """Read a PNG as a numpy array; a clear error names an unreadable or truncated file."""
+    try:
+        with Image.open(path) as im:
+            im.load()
+            return np.array(im)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: file is missing") from None
+    except (OSError, SyntaxError, ValueError) as e:
+        raise OSError(f"{path}: unreadable or truncated image ({e})") from None

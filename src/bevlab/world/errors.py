@@ -1,0 +1,148 @@
+"""Emulated off-the-shelf models: PV pseudolabels and predicted depth with configurable errors.
+
+The thesis trains from the outputs of a PV segmenter and a monocular depth model, not
+from ground truth. These error models make the world's outputs look like theirs:
+
+Pseudolabels (``PseudoLabelConfig``):
+    * boundary errors: labels are resampled through a smooth random displacement field
+      of ``boundary_px`` pixels amplitude, so class boundaries wobble coherently;
+    * class confusions: each instance (objects) or blob (stuff) of a true class is
+      relabelled as the confused class with the scheme's rates (``LabelScheme.confusions``);
+    * small and far objects missed: instances under ``min_pixels`` pixels or beyond
+      ``max_depth`` metres are missed with probability ``miss_prob``; their pixels take
+      the label of the ground behind them;
+    * never-found classes (``LabelScheme.never_found``, e.g. carpark -> drivable area).
+Depth (``DepthErrorConfig``, presets ``large`` and ``small`` for the two Metric3D sizes):
+    * a global scale error per frame (log-normal, ``scale_sigma``);
+    * noise whose std grows with distance: ``rel_sigma * d + quad_sigma * d^2``, half of it
+      spatially smooth;
+    * bleeding at object edges: within ``bleed_px`` pixels of a depth discontinuity the
+      depth blends foreground and background ("flying pixels");
+    * the sky gets the model's far clamp ``sky_depth``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from bevlab.world.schemes import IGNORE, LabelScheme
+
+
+@dataclass
+class PseudoLabelConfig:
+    enabled: bool = True
+    boundary_px: float = 1.5
+    confusion_scale: float = 1.0
+    min_pixels: int = 12
+    max_depth: float = 45.0
+    miss_prob: float = 0.7
+    never_found: bool = True
+
+
+@dataclass
+class DepthErrorConfig:
+    scale_sigma: float = 0.03
+    rel_sigma: float = 0.01
+    quad_sigma: float = 0.0004
+    bleed_px: int = 1
+    sky_depth: float = 250.0
+
+
+DEPTH_PRESETS = {
+    "large": DepthErrorConfig(scale_sigma=0.03, rel_sigma=0.01, quad_sigma=0.0004, bleed_px=1),
+    "small": DepthErrorConfig(scale_sigma=0.07, rel_sigma=0.025, quad_sigma=0.0012, bleed_px=2),
+}
+
+
+def smooth_noise(h: int, w: int, cell: int, g: torch.Generator, channels: int = 1) -> torch.Tensor:
+    """Spatially smooth N(0, ~1) noise (channels, h, w) with correlation length ``cell`` px."""
+    gh, gw = max(2, h // cell + 2), max(2, w // cell + 2)
+    coarse = torch.randn(1, channels, gh, gw, generator=g)
+    return F.interpolate(coarse, size=(h, w), mode="bicubic", align_corners=False)[0]
+
+
+def pseudolabels(
+    pv: torch.Tensor, instance: torch.Tensor, depth: torch.Tensor, ground_pv: torch.Tensor,
+    scheme: LabelScheme, cfg: PseudoLabelConfig, g: torch.Generator,
+) -> torch.Tensor:
+    """Emulated segmenter output (H, W) uint8 from true PV ids (H, W) uint8.
+
+    ``instance`` (H, W) ids (0 = stuff), ``depth`` (H, W) metres, ``ground_pv`` (H, W)
+    the PV id of the ground behind each pixel (what a missed object reveals).
+    """
+    if not cfg.enabled:
+        return pv.clone()
+    H, W = pv.shape
+    out = pv.long().clone()
+    names = scheme.pv_classes
+    # class confusions: per object instance, or per smooth blob for stuff classes
+    blob = smooth_noise(H, W, 12, g)[0]
+    for true, pred, rate in scheme.confusions:
+        rate = min(1.0, rate * cfg.confusion_scale)
+        ti, pi = names.index(true), names.index(pred)
+        sel = pv.long() == ti
+        if not sel.any():
+            continue
+        inst = instance[sel].unique()
+        objects = inst[inst > 0]
+        if len(objects):
+            flip = objects[torch.rand(len(objects), generator=g) < rate]
+            out[sel & torch.isin(instance, flip)] = pi
+        stuff = sel & (instance == 0) if len(objects) else sel & (instance >= 0)
+        thresh = torch.distributions.Normal(0, 1).icdf(torch.tensor(1 - rate)) if rate < 1 else -1e9
+        out[stuff & (blob > thresh)] = pi
+    # small and far objects are missed
+    ids = instance.flatten()
+    counts = torch.bincount(ids, minlength=int(ids.max()) + 1)
+    far = torch.zeros_like(counts, dtype=torch.float)
+    far.scatter_reduce_(0, ids, depth.flatten(), "amin", include_self=False)
+    obj_ids = torch.nonzero(counts).flatten()
+    obj_ids = obj_ids[obj_ids > 0]
+    is_object = torch.isin(pv.long(), torch.tensor([names.index(c) for c in _pv_object_classes(scheme)]))
+    small = (counts[obj_ids] < cfg.min_pixels) | (far[obj_ids] > cfg.max_depth)
+    missed = obj_ids[small & (torch.rand(len(obj_ids), generator=g) < cfg.miss_prob)]
+    miss = torch.isin(instance, missed) & is_object
+    out[miss] = ground_pv.long()[miss]
+    # never-found classes
+    if cfg.never_found and scheme.never_found:
+        for cls, instead in scheme.never_found.items():
+            out[out == names.index(cls)] = names.index(instead)
+    # boundary wobble: resample through a smooth displacement field (nearest)
+    if cfg.boundary_px > 0:
+        disp = smooth_noise(H, W, 6, g, channels=2) * cfg.boundary_px
+        ys, xs = torch.meshgrid(torch.arange(H), torch.arange(W), indexing="ij")
+        sx = (xs + disp[0]).round().long().clamp(0, W - 1)
+        sy = (ys + disp[1]).round().long().clamp(0, H - 1)
+        out = out[sy, sx]
+    return out.clamp(max=IGNORE).to(torch.uint8)
+
+
+def _pv_object_classes(scheme: LabelScheme) -> tuple[str, ...]:
+    """PV classes that are objects (can be missed): those mapping to a BEV object class."""
+    objs = set(scheme.object_classes)
+    return tuple(pv for pv, bev in scheme.pv_to_bev.items() if any(b in objs for b in bev))
+
+
+def predicted_depth(depth: torch.Tensor, cfg: DepthErrorConfig, g: torch.Generator) -> torch.Tensor:
+    """Emulated monocular depth (H, W) float32 metres from true z-depth (H, W) (0 = sky)."""
+    H, W = depth.shape
+    sky = depth <= 0
+    d = torch.where(sky, torch.full_like(depth, cfg.sky_depth), depth)
+    # bleeding: blend with the far/near neighbour near discontinuities
+    if cfg.bleed_px > 0:
+        k = 2 * cfg.bleed_px + 1
+        dmax = F.max_pool2d(d[None, None], k, 1, cfg.bleed_px)[0, 0]
+        dmin = -F.max_pool2d(-d[None, None], k, 1, cfg.bleed_px)[0, 0]
+        edge = (dmax / dmin.clamp(min=1e-3)) > 1.15
+        lam = torch.rand(H, W, generator=g)
+        mix = dmin * lam + dmax * (1 - lam)
+        d = torch.where(edge & (torch.rand(H, W, generator=g) < 0.5), mix, d)
+    sigma = cfg.rel_sigma * d + cfg.quad_sigma * d * d
+    noise = 0.7 * smooth_noise(H, W, 16, g)[0] + 0.7 * torch.randn(H, W, generator=g)
+    d = d + sigma * noise
+    scale = torch.exp(torch.randn((), generator=g) * cfg.scale_sigma)
+    d = (d * scale).clamp(0.1, cfg.sky_depth)
+    return torch.where(sky, torch.full_like(d, cfg.sky_depth), d).float()

@@ -1,0 +1,107 @@
+"""What a synthetic dataset is: label scheme, rig, image and BEV sizes, sequences, splits.
+
+``DatasetSpec.from_dict`` takes the ``dataset.world`` node of a Hydra config (or a plain
+dict); ``spec.hash()`` keys the on-disk cache, so the same spec always maps to the same
+files and a changed spec to new ones.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+
+from bevlab.geometry import BEVGrid, CameraRig
+from bevlab.world.config import WorldConfig, _from_dict
+from bevlab.world.errors import DEPTH_PRESETS, DepthErrorConfig, PseudoLabelConfig
+from bevlab.world.rigs import RigSampler, get_rig
+from bevlab.world.schemes import LabelScheme, get_scheme
+
+FORMAT_VERSION = 1
+SPLIT_SEED_OFFSET = {"train": 0, "val": 50_000, "test": 75_000}
+
+
+@dataclass
+class SplitSpec:
+    towns: int = 8
+    sequences_per_town: int = 4
+
+
+@dataclass
+class DatasetSpec:
+    scheme: str = "nuscenes"
+    rig: str = "nuscenes_front"
+    width: int = 192
+    height: int = 108
+    grid_x: tuple[float, float] = (1.0, 33.0)
+    grid_y: tuple[float, float] = (16.0, -16.0)
+    resolution: float = 0.5
+    grid_z: tuple[float, float] = (-1.0, 3.0)
+    fps: float = 2.0
+    frames: int = 12
+    seed: int = 0
+    splits: dict[str, SplitSpec] = field(default_factory=lambda: {
+        "train": SplitSpec(24, 4), "val": SplitSpec(4, 3), "test": SplitSpec(4, 3)})
+    world: WorldConfig = field(default_factory=WorldConfig)
+    pseudolabels: PseudoLabelConfig = field(default_factory=PseudoLabelConfig)
+    depth_model: str = "large"
+    rig_sampler: RigSampler | None = None   # random rig per sequence (viewpoint augmentation)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> DatasetSpec:
+        d = dict(d or {})
+        splits = {k: SplitSpec(**v) for k, v in d.pop("splits", {}).items()} or None
+        world = WorldConfig.from_dict(d.pop("world", None))
+        pl = _from_dict(PseudoLabelConfig, dict(d.pop("pseudolabels", None) or {}))
+        rs = d.pop("rig_sampler", None)
+        rs = _from_dict(RigSampler, dict(rs)) if rs else None
+        known = {f for f in cls.__dataclass_fields__}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown dataset.world key(s) {sorted(unknown)}; expected {sorted(known)}")
+        spec = _from_dict(cls, {k: v for k, v in d.items()})
+        spec.world, spec.pseudolabels, spec.rig_sampler = world, pl, rs
+        if splits is not None:
+            spec.splits = splits
+        spec.validate()
+        return spec
+
+    def validate(self) -> None:
+        get_scheme(self.scheme)
+        get_rig(self.rig)
+        self.bev_grid()
+        if self.depth_model not in DEPTH_PRESETS:
+            raise ValueError(f"dataset.world.depth_model: expected one of {sorted(DEPTH_PRESETS)}, got '{self.depth_model}'")
+        if self.fps <= 0 or self.frames < 1:
+            raise ValueError(f"dataset.world: fps must be > 0 and frames >= 1, got fps={self.fps}, frames={self.frames}")
+        for name in self.splits:
+            if name not in SPLIT_SEED_OFFSET:
+                raise ValueError(f"dataset.world.splits: unknown split '{name}', expected {sorted(SPLIT_SEED_OFFSET)}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def hash(self) -> str:
+        """Stable 12-hex-digit hash of everything that changes the generated files."""
+        blob = json.dumps({"v": FORMAT_VERSION, **self.to_dict()}, sort_keys=True, default=list)
+        return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+    def label_scheme(self) -> LabelScheme:
+        return get_scheme(self.scheme)
+
+    def bev_grid(self) -> BEVGrid:
+        return BEVGrid(x=tuple(self.grid_x), y=tuple(self.grid_y), resolution=self.resolution, z=tuple(self.grid_z))
+
+    def camera_rig(self) -> CameraRig:
+        return get_rig(self.rig, self.width, self.height)
+
+    def depth_errors(self) -> DepthErrorConfig:
+        return DEPTH_PRESETS[self.depth_model]
+
+    def town_seed(self, split: str, town: int) -> int:
+        return self.seed * 100_000 + SPLIT_SEED_OFFSET[split] + town
+
+    def sequence_ids(self, split: str) -> list[tuple[int, int, str]]:
+        """(town index, sequence index, sequence id) of every sequence of a split."""
+        s = self.splits[split]
+        return [(t, q, f"{split}_{t:03d}_{q:02d}") for t in range(s.towns) for q in range(s.sequences_per_town)]

@@ -1,0 +1,65 @@
+"""The synthetic world's on-disk format (documented in DESIGN.md, "Synthetic world format").
+
+Per sequence ``<root>/<split>/<seq_id>/``: ``rgb/``, ``depth/``, ``semantics/``,
+``pseudo/``, ``depth_pred/``, ``bev/`` PNGs named ``{frame:06d}.png`` and ``meta.json``
+(rig, K, nominal T_bev_cam, true T_world_cam per frame, label scheme, class names,
+depth scale). ``meta.json`` is written last and atomically: a sequence without it is
+incomplete and is regenerated.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from bevlab.data.encodings import DEPTH_SCALE, atomic_write_bytes, encode_depth, encode_multilabel, write_png
+from bevlab.world.sequence import RenderedSequence
+from bevlab.world.spec import FORMAT_VERSION, DatasetSpec
+
+FOLDERS = ("rgb", "depth", "semantics", "pseudo", "depth_pred", "bev")
+
+
+def sequence_dir(root: Path, seq_id: str) -> Path:
+    return Path(root) / seq_id.split("_")[0] / seq_id
+
+
+def is_complete(root: Path, seq_id: str) -> bool:
+    return (sequence_dir(root, seq_id) / "meta.json").is_file()
+
+
+def write_sequence(root: Path, spec: DatasetSpec, seq: RenderedSequence) -> Path:
+    """Write every frame's files, then ``meta.json``. Returns the sequence folder."""
+    d = sequence_dir(root, seq.seq_id)
+    scheme = spec.label_scheme()
+    for k, f in enumerate(seq.frames):
+        name = f"{k:06d}.png"
+        write_png(d / "rgb" / name, f.rgb.numpy())
+        write_png(d / "depth" / name, encode_depth(f.depth))
+        write_png(d / "semantics" / name, f.semantics.numpy())
+        write_png(d / "pseudo" / name, f.pseudo.numpy())
+        write_png(d / "depth_pred" / name, encode_depth(f.depth_pred))
+        bev = encode_multilabel(f.bev, f.bev_valid) if scheme.multilabel else f.bev.numpy()
+        write_png(d / "bev" / name, bev)
+    rig = seq.rig
+    meta = {
+        "format_version": FORMAT_VERSION,
+        "seq_id": seq.seq_id,
+        "town_seed": seq.town_seed,
+        "scheme": scheme.name,
+        "multilabel": scheme.multilabel,
+        "bev_classes": list(scheme.bev_classes),
+        "pv_classes": list(scheme.pv_classes),
+        "ignore_index": 255,
+        "depth_scale": DEPTH_SCALE,
+        "rig": {"name": rig.name, "width": rig.width, "height": rig.height, "hfov": rig.hfov,
+                "mount": vars(rig.mount)},
+        "K": rig.K().tolist(),
+        "T_bev_cam": rig.T_bev_cam().tolist(),
+        "grid": {"x": list(spec.grid_x), "y": list(spec.grid_y), "resolution": spec.resolution,
+                 "z": list(spec.grid_z)},
+        "fps": spec.fps,
+        "frames": [{"index": k, "time": round(f.time, 6), "T_world_cam": f.T_world_cam.tolist()}
+                   for k, f in enumerate(seq.frames)],
+    }
+    atomic_write_bytes(d / "meta.json", json.dumps(meta, indent=1, sort_keys=True).encode())
+    return d

@@ -1,0 +1,222 @@
+import hashlib
+import math
+from pathlib import Path
+
+import pytest
+import torch
+
+from bevlab.geometry import CameraMount, CameraRig, points_to_bev, pixel_grid, unproject_depth
+from bevlab.world.config import WorldConfig
+from bevlab.world.errors import DepthErrorConfig, PseudoLabelConfig, predicted_depth, pseudolabels
+from bevlab.world.frame import render_view
+from bevlab.world.generate import generate
+from bevlab.world.materials import GROUND, M
+from bevlab.world.rigs import get_rig
+from bevlab.world.schemes import IGNORE, SCHEMES
+from bevlab.world.sequence import render_sequence
+from bevlab.world.spec import DatasetSpec
+from bevlab.world.town import Town
+
+
+@pytest.fixture(scope="module")
+def town():
+    return Town.generate(11)
+
+
+def _oracle_agreement(spec: DatasetSpec, town: Town, rig: CameraRig, debug=None) -> float:
+    scheme = spec.label_scheme()
+    grid = spec.bev_grid()
+    ground_pv = [scheme.material_pv_lut()[M[g]].item() for g in GROUND]
+    agree = total = 0
+    for q in range(2):
+        seq = render_sequence(spec, town, q, "oracle", rig=rig)
+        for f in seq.frames:
+            d = f.depth.flatten()
+            pts = unproject_depth(pixel_grid(rig.height, rig.width).reshape(-1, 2), d, rig.K())
+            bev = points_to_bev(pts, rig.T_bev_cam())[:, :2]
+            rc, inside = grid.metric_to_cell(bev)
+            pv = f.semantics.flatten().long()
+            sel = inside & (d > 0) & torch.isin(pv, torch.tensor(ground_pv)) & (f.instance.flatten() == 0)
+            r, c = rc[sel, 0], rc[sel, 1]
+            if scheme.multilabel:
+                want = scheme.pv_to_bev_lut()[pv[sel]][:, :4].bool()
+                got = f.bev[:4, r, c].T
+                ok = (want == got).all(1)
+            else:
+                want = scheme.pv_to_bev_ids()[pv[sel]]
+                got = f.bev[r, c].long()
+                # compare where the BEV shows the ground (a top-down BEV also shows canopies)
+                ground_bev = scheme.material_bev_lut()[[M[g] for g in GROUND]].any(0)
+                keep = (got != IGNORE) & ground_bev[got.clamp(max=scheme.num_classes - 1)]
+                ok, want, got = (want == got)[keep], want[keep], got[keep]
+                if debug is not None:
+                    debug.append(torch.stack([want[~ok], got[~ok]], 1))
+            agree += int(ok.sum())
+            total += int(ok.numel())
+    assert total > 2000
+    return agree / total
+
+
+@pytest.mark.parametrize("scheme", sorted(SCHEMES))
+@pytest.mark.parametrize("mount", [CameraMount(height=1.5, pitch=-7.0), CameraMount(height=1.5, roll=5.0)])
+def test_oracle_consistency(town, scheme, mount):
+    # 0.25 m cells (the fine end of the nuScenes-like range): a cell's class is that of its
+    # centre, so pixels in cells cut by a class boundary disagree by construction
+    spec = DatasetSpec.from_dict({"scheme": scheme, "width": 96, "height": 54, "frames": 3, "resolution": 0.25})
+    frac = _oracle_agreement(spec, town, CameraRig("test", 96, 54, 70.0, mount))
+    assert frac >= 0.95, f"{scheme}: only {frac:.3f} of ground pixels agree with the BEV ground truth"
+
+
+def _flat_empty_town() -> Town:
+    cfg = WorldConfig()
+    cfg.ground.slope = cfg.ground.undulation = cfg.ground.camber = cfg.ground.kerb = 0.0
+    t = Town.generate(5, cfg)
+    t.boxes, t.box_material, t.box_instance = t.boxes[:0], t.box_material[:0], t.box_instance[:0]
+    t.spheres, t.sphere_material, t.sphere_instance = t.spheres[:0], t.sphere_material[:0], t.sphere_instance[:0]
+    t.agents = t.agents.subset(torch.zeros(len(t.agents), dtype=torch.bool))
+    return t
+
+
+@pytest.mark.parametrize("pitch", [-10.0, -5.0, 5.0, 10.0])
+def test_horizon_moves_with_pitch(pitch):
+    t = _flat_empty_town()
+
+    def horizon_row(p):
+        rig = CameraRig("h", 64, 200, 40.0, CameraMount(height=1.5, pitch=p))
+        T = torch.eye(4)
+        T[:3, :3] = rig.T_bev_cam()[:3, :3]
+        T[:3, 3] = torch.tensor([0.0, 0.0, 1.5])
+        v = render_view(t, rig, T, 0.0, 0)
+        col = v.material[:, 32]
+        sky_rows = torch.nonzero(col == M["sky"]).flatten()
+        return sky_rows.max().item() + 0.5  # boundary between the last sky row and the ground
+
+    rig = CameraRig("h", 64, 200, 40.0)
+    f = rig.K()[0, 0].item()
+    shift = horizon_row(pitch) - horizon_row(0.0)
+    assert abs(shift - f * math.tan(math.radians(pitch))) <= 1.0
+
+
+def test_ground_is_not_a_plane(town):
+    xy = torch.rand(2000, 2) * 200 - 100
+    z = town.ground_height(xy)
+    assert z.std() > 0.05
+    kerb = town.material_at(xy) == M["sidewalk"]
+    road = town.material_at(xy) == M["road"]
+    local = town.height.flatten()[town._index(xy)]
+    assert local[kerb].mean() - local[road].mean() > 0.1
+
+
+def _digest(root: Path) -> str:
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*")):
+        if p.is_file():
+            h.update(str(p.relative_to(root)).encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def test_generation_is_deterministic_and_resumable(tmp_path):
+    spec = DatasetSpec.from_dict({"width": 48, "height": 24, "frames": 2,
+                                  "splits": {"train": {"towns": 1, "sequences_per_town": 2}}})
+    a = generate(spec, tmp_path / "a", workers=1, progress=False)
+    b = generate(spec, tmp_path / "b", workers=2, progress=False)
+    assert _digest(a) == _digest(b)
+    # an incomplete sequence (no meta.json) is regenerated, finished ones are kept
+    meta = a / "train" / "train_000_01" / "meta.json"
+    meta.unlink()
+    kept = (a / "train" / "train_000_00" / "meta.json").stat().st_mtime_ns
+    generate(spec, a, workers=1, progress=False)
+    assert meta.is_file() and (a / "train" / "train_000_00" / "meta.json").stat().st_mtime_ns == kept
+    assert _digest(a) == _digest(b)
+
+
+def test_splits_use_disjoint_towns():
+    spec = DatasetSpec()
+    seeds = {s: {spec.town_seed(s, t) for t in range(spec.splits[s].towns)} for s in spec.splits}
+    assert not (seeds["train"] & seeds["val"]) and not (seeds["train"] & seeds["test"])
+    assert not (seeds["val"] & seeds["test"])
+
+
+def test_moving_objects_move_and_static_freezes(town):
+    b0, _, i0 = town.solids_at(0.0)
+    b1, _, i1 = town.solids_at(1.0)
+    moved = (b0[:, :2] - b1[:, :2]).norm(dim=1)
+    assert (moved > 0.5).sum() > 10 and torch.equal(i0, i1)
+    static_cfg = WorldConfig()
+    static_cfg.objects.moving = False
+    st = Town.generate(11, static_cfg)
+    assert torch.equal(st.solids_at(0.0)[0], st.solids_at(3.0)[0])
+
+
+def test_depth_error_statistics():
+    g = torch.Generator().manual_seed(0)
+    depth = torch.full((120, 200), 20.0)
+    cfg = DepthErrorConfig(scale_sigma=0.0, rel_sigma=0.02, quad_sigma=0.0, bleed_px=0)
+    d = predicted_depth(depth, cfg, g)
+    assert abs((d - 20).std().item() - 0.4) < 0.06 and abs((d - 20).mean().item()) < 0.1
+    logs = [predicted_depth(depth, DepthErrorConfig(scale_sigma=0.05, rel_sigma=0.0, quad_sigma=0.0, bleed_px=0), g)
+            .mean().div(20).log().item() for _ in range(300)]
+    assert abs(torch.tensor(logs).std().item() - 0.05) < 0.01
+    # bleeding creates intermediate depths only next to discontinuities
+    step = torch.full((40, 40), 10.0)
+    step[:, 20:] = 30.0
+    b = predicted_depth(step, DepthErrorConfig(0.0, 0.0, 0.0, bleed_px=2), g)
+    mid = (b > 10.5) & (b < 29.5)
+    assert mid[:, 18:22].any() and not mid[:, :17].any() and not mid[:, 23:].any()
+
+
+def test_pseudolabel_error_statistics(town):
+    spec = DatasetSpec.from_dict({"width": 128, "height": 72, "frames": 3})
+    seq = render_sequence(spec, town, 0, "p")
+    scheme = spec.label_scheme()
+    acc = []
+    for f in seq.frames:
+        off = PseudoLabelConfig(boundary_px=0.0, confusion_scale=0.0, miss_prob=0.0, never_found=False)
+        g = torch.Generator().manual_seed(1)
+        ground = scheme.material_pv_lut()[torch.zeros_like(f.instance)]
+        assert torch.equal(pseudolabels(f.semantics, f.instance, f.depth, ground, scheme, off, g), f.semantics)
+        acc.append((f.pseudo == f.semantics).float().mean().item())
+        assert not (f.pseudo == scheme.pv_classes.index("carpark")).any()
+    assert 0.75 < sum(acc) / len(acc) < 0.995
+    # every far object instance is missed with miss_prob = 1
+    f = seq.frames[0]
+    g = torch.Generator().manual_seed(2)
+    cfg = PseudoLabelConfig(boundary_px=0.0, confusion_scale=0.0, miss_prob=1.0, max_depth=15.0, min_pixels=0)
+    ground = torch.full_like(f.semantics, scheme.pv_classes.index("drivable_area"))
+    p = pseudolabels(f.semantics, f.instance, f.depth, ground, scheme, cfg, g)
+    obj_ids = torch.tensor([scheme.pv_classes.index(c) for c in scheme.object_classes])
+    far = torch.isin(f.semantics.long(), obj_ids)
+    inst_near = f.instance[far & (f.depth <= 15.0)].unique()
+    far &= ~torch.isin(f.instance, inst_near)
+    assert far.any() and not torch.isin(p[far].long(), obj_ids).any()
+
+
+def test_rig_presets_cover_vssim_viewpoints():
+    from bevlab.world.rigs import VSSIM_VIEWPOINTS
+
+    assert len(VSSIM_VIEWPOINTS) == 8
+    assert get_rig("vssim_pitch_p10").mount.pitch == 10.0
+    assert abs(get_rig("kitti360_front", 1408, 376).K()[0, 0].item() - 552.55) < 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scheme", sorted(SCHEMES))
+def test_every_class_appears_in_default_dataset(scheme):
+    spec = DatasetSpec.from_dict({"scheme": scheme})
+    sch = spec.label_scheme()
+    seen_bev = torch.zeros(sch.num_classes, dtype=torch.bool)
+    seen_pv = torch.zeros(256, dtype=torch.bool)
+    for t, q, sid in spec.sequence_ids("train"):
+        if seen_bev.all() and seen_pv[list(range(len(sch.pv_classes)))].all():
+            break
+        town = Town.generate(spec.town_seed("train", t), spec.world)
+        for f in render_sequence(spec, town, q, sid).frames:
+            if sch.multilabel:
+                seen_bev |= (f.bev & f.bev_valid).flatten(1).any(1)
+            else:
+                ids = f.bev[f.bev_valid].long().unique()
+                seen_bev[ids] = True
+            seen_pv[f.semantics.long().unique()] = True
+    missing = [c for c, s in zip(sch.bev_classes, seen_bev.tolist()) if not s]
+    assert not missing, f"{scheme}: BEV classes never seen: {missing}"
