@@ -1,12 +1,24 @@
+# python src/eval.py ckpt_path=... | model=ipm | model=depth_unprojection
 defaults:
   - paths: default
   - hydra: default
   - trainer: cpu
   - logger: csv
   - dataset: synthetic_nuscenes
+  - model: simple_bev
+  - ablation: default
   - profile: quick
   - _self_
 
 task_name: eval
-seed: 0
+experiment: eval
 ckpt_path: null
+split: val
+seed: 0
+data:
+  batch_size: 8
+  num_workers: 1
+  gen_workers: 2
+  max_val_samples: null
+eval:
+  unproj_coarse: 1

@@ -5,8 +5,25 @@ defaults:
   - trainer: cpu
   - logger: csv
   - dataset: synthetic_nuscenes
+  - model: simple_bev
+  - renderer: depth
+  - loss: ${dataset}            # loss/<dataset>.yaml picks the thesis loss of that dataset
+  - ablation: default
   - profile: quick
   - _self_
 
 task_name: train
+experiment: rendbev
+mode: rendbev            # rendbev | supervised | finetune
+init_ckpt: null          # finetune: the checkpoint to start from
 seed: 0
+optim:
+  lr: 2e-3
+  weight_decay: 1e-4
+data:
+  batch_size: 8
+  num_workers: 1
+  gen_workers: 2
+  max_val_samples: 96
+eval:
+  unproj_coarse: 1

@@ -1,12 +1,27 @@
-"""Train a BEV network: ``python src/train.py [+experiment=...] [overrides]``."""
+"""Train a BEV network: ``python src/train.py [+experiment=...] [overrides]``.
+
+Writes ``config.yaml``, ``metrics.json`` and ``checkpoints/`` into a stable run directory;
+rerunning the same command resumes from ``checkpoints/last.ckpt``.
+"""
+
+from pathlib import Path
 
 import hydra
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
+
+from bevlab.config import register_resolvers
+
+register_resolvers()
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train")
 def main(cfg: DictConfig) -> None:
-    print(OmegaConf.to_yaml(cfg))
+    from bevlab.run import train
+
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
+    train(cfg, run_dir)
 
 
 if __name__ == "__main__":

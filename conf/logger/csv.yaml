@@ -1,1 +1,2 @@
+_target_: lightning.pytorch.loggers.CSVLogger
 name: csv

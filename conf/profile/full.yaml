@@ -11,3 +11,7 @@ dataset:
       train: {towns: 200, sequences_per_town: 6}
       val: {towns: 20, sequences_per_town: 5}
       test: {towns: 20, sequences_per_town: 5}
+data:
+  batch_size: 8
+  num_workers: 8
+  max_val_samples: null

@@ -11,3 +11,15 @@ dataset:
       train: {towns: 1, sequences_per_town: 2}
       val: {towns: 1, sequences_per_town: 1}
       test: {towns: 1, sequences_per_town: 1}
+trainer:
+  max_steps: 4
+  ckpt_every: 2
+  progress_bar: false
+data:
+  batch_size: 2
+  num_workers: 0
+  max_val_samples: 4
+model:
+  backbone: resnet18
+  feat_channels: 16
+  bev_width: 16

@@ -1,3 +1,8 @@
 accelerator: gpu
 devices: 1
 precision: 16-mixed
+max_steps: 20000
+ckpt_every: 1000
+progress_bar: true
+deterministic: warn      # grid_sample's CUDA backward has no deterministic kernel
+threads: 8

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from bevlab.geometry import CameraMount, CameraRig, points_to_bev, pixel_grid, unproject_depth
+from bevlab.geometry import CameraMount, CameraRig, pixel_grid, points_to_bev, unproject_depth
 from bevlab.world.config import WorldConfig
 from bevlab.world.errors import DepthErrorConfig, PseudoLabelConfig, predicted_depth, pseudolabels
 from bevlab.world.frame import render_view
@@ -36,7 +36,12 @@ def _oracle_agreement(spec: DatasetSpec, town: Town, rig: CameraRig, debug=None)
             bev = points_to_bev(pts, rig.T_bev_cam())[:, :2]
             rc, inside = grid.metric_to_cell(bev)
             pv = f.semantics.flatten().long()
-            sel = inside & (d > 0) & torch.isin(pv, torch.tensor(ground_pv)) & (f.instance.flatten() == 0)
+            sel = (
+                inside
+                & (d > 0)
+                & torch.isin(pv, torch.tensor(ground_pv))
+                & (f.instance.flatten() == 0)
+            )
             r, c = rc[sel, 0], rc[sel, 1]
             if scheme.multilabel:
                 want = scheme.pv_to_bev_lut()[pv[sel]][:, :4].bool()
@@ -58,13 +63,19 @@ def _oracle_agreement(spec: DatasetSpec, town: Town, rig: CameraRig, debug=None)
 
 
 @pytest.mark.parametrize("scheme", sorted(SCHEMES))
-@pytest.mark.parametrize("mount", [CameraMount(height=1.5, pitch=-7.0), CameraMount(height=1.5, roll=5.0)])
+@pytest.mark.parametrize(
+    "mount", [CameraMount(height=1.5, pitch=-7.0), CameraMount(height=1.5, roll=5.0)]
+)
 def test_oracle_consistency(town, scheme, mount):
     # 0.25 m cells (the fine end of the nuScenes-like range): a cell's class is that of its
     # centre, so pixels in cells cut by a class boundary disagree by construction
-    spec = DatasetSpec.from_dict({"scheme": scheme, "width": 96, "height": 54, "frames": 3, "resolution": 0.25})
+    spec = DatasetSpec.from_dict(
+        {"scheme": scheme, "width": 96, "height": 54, "frames": 3, "resolution": 0.25}
+    )
     frac = _oracle_agreement(spec, town, CameraRig("test", 96, 54, 70.0, mount))
-    assert frac >= 0.95, f"{scheme}: only {frac:.3f} of ground pixels agree with the BEV ground truth"
+    assert frac >= 0.95, (
+        f"{scheme}: only {frac:.3f} of ground pixels agree with the BEV ground truth"
+    )
 
 
 def _flat_empty_town() -> Town:
@@ -72,7 +83,11 @@ def _flat_empty_town() -> Town:
     cfg.ground.slope = cfg.ground.undulation = cfg.ground.camber = cfg.ground.kerb = 0.0
     t = Town.generate(5, cfg)
     t.boxes, t.box_material, t.box_instance = t.boxes[:0], t.box_material[:0], t.box_instance[:0]
-    t.spheres, t.sphere_material, t.sphere_instance = t.spheres[:0], t.sphere_material[:0], t.sphere_instance[:0]
+    t.spheres, t.sphere_material, t.sphere_instance = (
+        t.spheres[:0],
+        t.sphere_material[:0],
+        t.sphere_instance[:0],
+    )
     t.agents = t.agents.subset(torch.zeros(len(t.agents), dtype=torch.bool))
     return t
 
@@ -117,8 +132,14 @@ def _digest(root: Path) -> str:
 
 
 def test_generation_is_deterministic_and_resumable(tmp_path):
-    spec = DatasetSpec.from_dict({"width": 48, "height": 24, "frames": 2,
-                                  "splits": {"train": {"towns": 1, "sequences_per_town": 2}}})
+    spec = DatasetSpec.from_dict(
+        {
+            "width": 48,
+            "height": 24,
+            "frames": 2,
+            "splits": {"train": {"towns": 1, "sequences_per_town": 2}},
+        }
+    )
     a = generate(spec, tmp_path / "a", workers=1, progress=False)
     b = generate(spec, tmp_path / "b", workers=2, progress=False)
     assert _digest(a) == _digest(b)
@@ -127,7 +148,9 @@ def test_generation_is_deterministic_and_resumable(tmp_path):
     meta.unlink()
     kept = (a / "train" / "train_000_00" / "meta.json").stat().st_mtime_ns
     generate(spec, a, workers=1, progress=False)
-    assert meta.is_file() and (a / "train" / "train_000_00" / "meta.json").stat().st_mtime_ns == kept
+    assert (
+        meta.is_file() and (a / "train" / "train_000_00" / "meta.json").stat().st_mtime_ns == kept
+    )
     assert _digest(a) == _digest(b)
 
 
@@ -155,8 +178,16 @@ def test_depth_error_statistics():
     cfg = DepthErrorConfig(scale_sigma=0.0, rel_sigma=0.02, quad_sigma=0.0, bleed_px=0)
     d = predicted_depth(depth, cfg, g)
     assert abs((d - 20).std().item() - 0.4) < 0.06 and abs((d - 20).mean().item()) < 0.1
-    logs = [predicted_depth(depth, DepthErrorConfig(scale_sigma=0.05, rel_sigma=0.0, quad_sigma=0.0, bleed_px=0), g)
-            .mean().div(20).log().item() for _ in range(300)]
+    logs = [
+        predicted_depth(
+            depth, DepthErrorConfig(scale_sigma=0.05, rel_sigma=0.0, quad_sigma=0.0, bleed_px=0), g
+        )
+        .mean()
+        .div(20)
+        .log()
+        .item()
+        for _ in range(300)
+    ]
     assert abs(torch.tensor(logs).std().item() - 0.05) < 0.01
     # bleeding creates intermediate depths only next to discontinuities
     step = torch.full((40, 40), 10.0)
@@ -172,17 +203,23 @@ def test_pseudolabel_error_statistics(town):
     scheme = spec.label_scheme()
     acc = []
     for f in seq.frames:
-        off = PseudoLabelConfig(boundary_px=0.0, confusion_scale=0.0, miss_prob=0.0, never_found=False)
+        off = PseudoLabelConfig(
+            boundary_px=0.0, confusion_scale=0.0, miss_prob=0.0, never_found=False
+        )
         g = torch.Generator().manual_seed(1)
         ground = scheme.material_pv_lut()[torch.zeros_like(f.instance)]
-        assert torch.equal(pseudolabels(f.semantics, f.instance, f.depth, ground, scheme, off, g), f.semantics)
+        assert torch.equal(
+            pseudolabels(f.semantics, f.instance, f.depth, ground, scheme, off, g), f.semantics
+        )
         acc.append((f.pseudo == f.semantics).float().mean().item())
         assert not (f.pseudo == scheme.pv_classes.index("carpark")).any()
     assert 0.75 < sum(acc) / len(acc) < 0.995
     # every far object instance is missed with miss_prob = 1
     f = seq.frames[0]
     g = torch.Generator().manual_seed(2)
-    cfg = PseudoLabelConfig(boundary_px=0.0, confusion_scale=0.0, miss_prob=1.0, max_depth=15.0, min_pixels=0)
+    cfg = PseudoLabelConfig(
+        boundary_px=0.0, confusion_scale=0.0, miss_prob=1.0, max_depth=15.0, min_pixels=0
+    )
     ground = torch.full_like(f.semantics, scheme.pv_classes.index("drivable_area"))
     p = pseudolabels(f.semantics, f.instance, f.depth, ground, scheme, cfg, g)
     obj_ids = torch.tensor([scheme.pv_classes.index(c) for c in scheme.object_classes])

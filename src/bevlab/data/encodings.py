@@ -37,7 +37,9 @@ def decode_multilabel(packed: np.ndarray, num_classes: int, path: str | os.PathL
     """
     p = torch.from_numpy(packed.astype(np.int32))
     if (p >> (num_classes + 1)).any():
-        raise ValueError(f"{path}: label bits beyond the {num_classes} classes and the invalid bit are set")
+        raise ValueError(
+            f"{path}: label bits beyond the {num_classes} classes and the invalid bit are set"
+        )
     bits = (p[None] >> torch.arange(num_classes + 1)[:, None, None]) & 1
     return bits[:num_classes].bool(), ~bits[num_classes].bool()
 

@@ -35,6 +35,9 @@ class BEVGrid:
     z: tuple[float, float] = (-1.0, 3.0)
 
     def __post_init__(self) -> None:
+        for name in ("x", "y", "z"):  # accept lists from configs
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+        object.__setattr__(self, "resolution", float(self.resolution))
         near, far = self.x
         left, right = self.y
         if self.resolution <= 0:

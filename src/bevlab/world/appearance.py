@@ -13,17 +13,39 @@ from bevlab.world.raycast import Hits
 from bevlab.world.town import Town
 
 BASE = {
-    "sky": (0.55, 0.68, 0.88), "road": (0.30, 0.30, 0.32), "crossing": (0.30, 0.30, 0.32),
-    "sidewalk": (0.62, 0.60, 0.56), "carpark": (0.38, 0.37, 0.35), "terrain": (0.40, 0.48, 0.24),
-    "vegetation": (0.17, 0.38, 0.13), "building": (0.66, 0.58, 0.48), "wall": (0.56, 0.52, 0.47),
-    "fence": (0.46, 0.40, 0.33), "car": (0.5, 0.5, 0.5), "truck": (0.75, 0.75, 0.72),
-    "bus": (0.75, 0.2, 0.15), "trailer": (0.82, 0.82, 0.8), "construction_vehicle": (0.9, 0.62, 0.1),
-    "pedestrian": (0.35, 0.3, 0.4), "motorcycle": (0.15, 0.15, 0.18), "bicycle": (0.3, 0.45, 0.6),
-    "traffic_cone": (0.95, 0.4, 0.05), "barrier": (0.85, 0.82, 0.78),
+    "sky": (0.55, 0.68, 0.88),
+    "road": (0.30, 0.30, 0.32),
+    "crossing": (0.30, 0.30, 0.32),
+    "sidewalk": (0.62, 0.60, 0.56),
+    "carpark": (0.38, 0.37, 0.35),
+    "terrain": (0.40, 0.48, 0.24),
+    "vegetation": (0.17, 0.38, 0.13),
+    "building": (0.66, 0.58, 0.48),
+    "wall": (0.56, 0.52, 0.47),
+    "fence": (0.46, 0.40, 0.33),
+    "car": (0.5, 0.5, 0.5),
+    "truck": (0.75, 0.75, 0.72),
+    "bus": (0.75, 0.2, 0.15),
+    "trailer": (0.82, 0.82, 0.8),
+    "construction_vehicle": (0.9, 0.62, 0.1),
+    "pedestrian": (0.35, 0.3, 0.4),
+    "motorcycle": (0.15, 0.15, 0.18),
+    "bicycle": (0.3, 0.45, 0.6),
+    "traffic_cone": (0.95, 0.4, 0.05),
+    "barrier": (0.85, 0.82, 0.78),
 }
 # materials whose colour differs per instance (cars come in many colours)
-PER_INSTANCE = {"car": 0.45, "truck": 0.25, "bus": 0.35, "building": 0.22, "pedestrian": 0.35,
-                "motorcycle": 0.2, "bicycle": 0.3, "wall": 0.1, "trailer": 0.15}
+PER_INSTANCE = {
+    "car": 0.45,
+    "truck": 0.25,
+    "bus": 0.35,
+    "building": 0.22,
+    "pedestrian": 0.35,
+    "motorcycle": 0.2,
+    "bicycle": 0.3,
+    "wall": 0.1,
+    "trailer": 0.15,
+}
 HAZE = torch.tensor([0.72, 0.76, 0.82])
 
 
@@ -80,7 +102,13 @@ def shade(town: Town, hits: Hits, box_z: torch.Tensor, frame_seed: int) -> torch
     zb = box_z[inst.clamp(max=box_z.shape[0] - 1)]
     rel_z = p[:, 2] - zb[:, 0]
     along = p[:, 0] * -hits.normal[:, 1] + p[:, 1] * hits.normal[:, 0]
-    win_b = (mat == M["building"]) & vertical & ((along / 3.0) % 1.0 < 0.55) & ((rel_z / 3.2) % 1.0 > 0.4) & ((rel_z / 3.2) % 1.0 < 0.8)
+    win_b = (
+        (mat == M["building"])
+        & vertical
+        & ((along / 3.0) % 1.0 < 0.55)
+        & ((rel_z / 3.2) % 1.0 > 0.4)
+        & ((rel_z / 3.2) % 1.0 < 0.8)
+    )
     vehicle = (mat == M["car"]) | (mat == M["bus"]) | (mat == M["truck"])
     win_v = vehicle & (rel_z > 0.62 * zb[:, 1]) & (rel_z < 0.92 * zb[:, 1])
     albedo = torch.where((win_b | win_v)[:, None], torch.tensor([0.16, 0.2, 0.25]), albedo)
@@ -90,13 +118,22 @@ def shade(town: Town, hits: Hits, box_z: torch.Tensor, frame_seed: int) -> torch
     for k in range(4):
         f = 0.7 * (k + 1) * 1.9
         ang = _hash01(torch.tensor(k), style["seed"]).item() * 6.283
-        tex = tex + torch.sin(f * (p[:, 0] * torch.cos(torch.tensor(ang)) + p[:, 1] * torch.sin(torch.tensor(ang))) + p[:, 2] * f * 0.7 + k)
+        tex = tex + torch.sin(
+            f * (p[:, 0] * torch.cos(torch.tensor(ang)) + p[:, 1] * torch.sin(torch.tensor(ang)))
+            + p[:, 2] * f * 0.7
+            + k
+        )
     tex = tex / 4 + 0.6 * torch.randn(len(mat), generator=g)
     albedo = albedo * (1 + cfg.texture * tex[:, None])
     # light: ambient + sun
     az, el = style["sun_azimuth"], style["sun_elevation"]
-    sun = torch.tensor([torch.cos(torch.tensor(el)) * torch.cos(torch.tensor(az)),
-                        torch.cos(torch.tensor(el)) * torch.sin(torch.tensor(az)), torch.sin(torch.tensor(el))])
+    sun = torch.tensor(
+        [
+            torch.cos(torch.tensor(el)) * torch.cos(torch.tensor(az)),
+            torch.cos(torch.tensor(el)) * torch.sin(torch.tensor(az)),
+            torch.sin(torch.tensor(el)),
+        ]
+    )
     lambert = (hits.normal @ sun).clamp(min=0)
     rgb = albedo * (0.42 + 0.62 * lambert)[:, None] * style["exposure"]
     # haze by distance, sky by elevation

@@ -19,7 +19,7 @@ from bevlab.geometry.pose import from_euler, make_pose
 from bevlab.world.town import Town
 
 WHEELBASE = 2.8  # m
-TRACK = 1.6      # m
+TRACK = 1.6  # m
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,11 @@ class Drive:
         def u(a, b):
             return a + (b - a) * torch.rand((), generator=g).item()
 
-        road = int(torch.randint(len(town.roads), (), generator=g)) if torch.rand((), generator=g) < 0.4 else 0
+        road = (
+            int(torch.randint(len(town.roads), (), generator=g))
+            if torch.rand((), generator=g) < 0.4
+            else 0
+        )
         speed = u(*cfg.speed)
         length = town.roads[road].length
         travel = speed * duration + cfg.speed_wobble * 2 + 40.0
@@ -53,12 +57,22 @@ class Drive:
         s0 = u(lo, hi)
         if direction < 0:
             s0 = length - s0
-        return cls(road, s0, direction, speed, cfg.speed_wobble, u(0.3, 0.9), u(0, 6.283),
-                   tuple(u(0, 6.283) for _ in range(4)))
+        return cls(
+            road,
+            s0,
+            direction,
+            speed,
+            cfg.speed_wobble,
+            u(0.3, 0.9),
+            u(0, 6.283),
+            tuple(u(0, 6.283) for _ in range(4)),
+        )
 
     def arc(self, t: torch.Tensor) -> torch.Tensor:
         """Arc length (m) at times t (s)."""
-        return self.s0 + self.direction * (self.speed * t + self.wobble * torch.sin(self.omega * t + self.phase))
+        return self.s0 + self.direction * (
+            self.speed * t + self.wobble * torch.sin(self.omega * t + self.phase)
+        )
 
     def accel(self, t: torch.Tensor) -> torch.Tensor:
         """Longitudinal acceleration (m/s^2) at times t."""
@@ -112,8 +126,12 @@ def body_poses(town: Town, drive: Drive, times: torch.Tensor) -> torch.Tensor:
         b = drive.bump_phase
         bump = math.radians(cfg.bump_deg)
         pitch = pitch + math.radians(cfg.pitch_per_accel_deg) * drive.accel(times)
-        pitch = pitch + bump * (torch.sin(1.7 * times + b[0]) + torch.sin(4.1 * times + b[1])) / math.sqrt(2)
-        roll = roll + bump * (torch.sin(1.3 * times + b[2]) + torch.sin(3.7 * times + b[3])) / math.sqrt(2)
+        pitch = pitch + bump * (
+            torch.sin(1.7 * times + b[0]) + torch.sin(4.1 * times + b[1])
+        ) / math.sqrt(2)
+        roll = roll + bump * (
+            torch.sin(1.3 * times + b[2]) + torch.sin(3.7 * times + b[3])
+        ) / math.sqrt(2)
     # pitch > 0 is nose up: a rotation by -pitch about the body's y (left) axis
     R = from_euler(roll, -pitch, heading)
     return make_pose(R, torch.cat([pos, z[:, None]], dim=1))

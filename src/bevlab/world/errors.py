@@ -65,8 +65,13 @@ def smooth_noise(h: int, w: int, cell: int, g: torch.Generator, channels: int = 
 
 
 def pseudolabels(
-    pv: torch.Tensor, instance: torch.Tensor, depth: torch.Tensor, ground_pv: torch.Tensor,
-    scheme: LabelScheme, cfg: PseudoLabelConfig, g: torch.Generator,
+    pv: torch.Tensor,
+    instance: torch.Tensor,
+    depth: torch.Tensor,
+    ground_pv: torch.Tensor,
+    scheme: LabelScheme,
+    cfg: PseudoLabelConfig,
+    g: torch.Generator,
 ) -> torch.Tensor:
     """Emulated segmenter output (H, W) uint8 from true PV ids (H, W) uint8.
 
@@ -101,7 +106,9 @@ def pseudolabels(
     far.scatter_reduce_(0, ids, depth.flatten(), "amin", include_self=False)
     obj_ids = torch.nonzero(counts).flatten()
     obj_ids = obj_ids[obj_ids > 0]
-    is_object = torch.isin(pv.long(), torch.tensor([names.index(c) for c in _pv_object_classes(scheme)]))
+    is_object = torch.isin(
+        pv.long(), torch.tensor([names.index(c) for c in _pv_object_classes(scheme)])
+    )
     small = (counts[obj_ids] < cfg.min_pixels) | (far[obj_ids] > cfg.max_depth)
     missed = obj_ids[small & (torch.rand(len(obj_ids), generator=g) < cfg.miss_prob)]
     miss = torch.isin(instance, missed) & is_object

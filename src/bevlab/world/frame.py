@@ -21,7 +21,7 @@ import torch
 
 from bevlab.geometry import BEVGrid, CameraRig, invert, project, transform_points
 from bevlab.world.appearance import shade
-from bevlab.world.materials import M, OBJECTS, STRUCTURES
+from bevlab.world.materials import OBJECTS, STRUCTURES, M
 from bevlab.world.raycast import box_corners, cast, first_solid, rect_pairs
 from bevlab.world.schemes import IGNORE, LabelScheme
 from bevlab.world.town import Town
@@ -31,14 +31,16 @@ from bevlab.world.town import Town
 class View:
     """One rendered camera view, (H, W[, 3]) tensors."""
 
-    rgb: torch.Tensor            # uint8 (H, W, 3)
-    depth: torch.Tensor          # float32 z-depth, metres, 0 = no surface (sky)
-    material: torch.Tensor       # long material ids
-    instance: torch.Tensor       # long instance ids (0 = ground / sky)
+    rgb: torch.Tensor  # uint8 (H, W, 3)
+    depth: torch.Tensor  # float32 z-depth, metres, 0 = no surface (sky)
+    material: torch.Tensor  # long material ids
+    instance: torch.Tensor  # long instance ids (0 = ground / sky)
     ground_material: torch.Tensor  # long: ground behind solids (sky where no ground)
 
 
-def render_view(town: Town, rig: CameraRig, T_world_cam: torch.Tensor, t: float, frame_seed: int) -> View:
+def render_view(
+    town: Town, rig: CameraRig, T_world_cam: torch.Tensor, t: float, frame_seed: int
+) -> View:
     """Ray-cast the camera ``rig`` at true pose ``T_world_cam`` (4, 4) at time t (s)."""
     H, W = rig.height, rig.width
     boxes, mats, inst = town.solids_at(t)
@@ -56,8 +58,16 @@ def render_view(town: Town, rig: CameraRig, T_world_cam: torch.Tensor, t: float,
     )
 
 
-def _occupants(town: Town, boxes, mats, inst, grid: BEVGrid, T_bev_world: torch.Tensor, xy: torch.Tensor,
-               crowns: bool):
+def _occupants(
+    town: Town,
+    boxes,
+    mats,
+    inst,
+    grid: BEVGrid,
+    T_bev_world: torch.Tensor,
+    xy: torch.Tensor,
+    crowns: bool,
+):
     """Per BEV cell (cells' world points xy (N, 2), row-major): occupying material (-1:
     none), instance id and top height. Priority: objects, then structures (buildings,
     walls, fences, trunks, hedges), then tree crowns (only if ``crowns``). Each solid is
@@ -75,7 +85,8 @@ def _occupants(town: Town, boxes, mats, inst, grid: BEVGrid, T_bev_world: torch.
     rel = xy[cell] - boxes[b, :2]
     c, s = torch.cos(boxes[b, 3]), torch.sin(boxes[b, 3])
     inside = ((rel[:, 0] * c + rel[:, 1] * s).abs() <= boxes[b, 4] / 2) & (
-        (-rel[:, 0] * s + rel[:, 1] * c).abs() <= boxes[b, 5] / 2)
+        (-rel[:, 0] * s + rel[:, 1] * c).abs() <= boxes[b, 5] / 2
+    )
     cell, b = cell[inside], b[inside]
     # best priority per cell; ties: the taller solid
     key = prio_of[b].float() * 1000 + (boxes[b, 2] + boxes[b, 6]).clamp(-900, 900)
@@ -100,8 +111,12 @@ def _occupants(town: Town, boxes, mats, inst, grid: BEVGrid, T_bev_world: torch.
 
 
 def bev_truth(
-    town: Town, scheme: LabelScheme, grid: BEVGrid, rig: CameraRig,
-    T_world_cam: torch.Tensor, t: float,
+    town: Town,
+    scheme: LabelScheme,
+    grid: BEVGrid,
+    rig: CameraRig,
+    T_world_cam: torch.Tensor,
+    t: float,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """BEV ground truth at the reference pose ``T_world_cam`` (true) and time t.
 
@@ -118,14 +133,21 @@ def bev_truth(
     ground_mat = town.material_at(xy).long()
     ground_z = town.ground_height(xy)
     boxes, mats, inst = town.solids_at(t)
-    occ_mat, occ_inst, occ_top = _occupants(town, boxes, mats, inst, grid, invert(T_world_bev), xy,
-                                            scheme.crowns_occupy)
+    occ_mat, occ_inst, occ_top = _occupants(
+        town, boxes, mats, inst, grid, invert(T_world_bev), xy, scheme.crowns_occupy
+    )
 
     # field of view: the ground point of the cell projects into the image
     gpt = torch.cat([xy, ground_z[:, None]], 1)
     T_cam_world = invert(T_world_cam)
     px, z = project(transform_points(T_cam_world, gpt), rig.K())
-    fov = (z > 0.1) & (px[:, 0] >= -0.5) & (px[:, 0] < rig.width - 0.5) & (px[:, 1] >= -0.5) & (px[:, 1] < rig.height - 0.5)
+    fov = (
+        (z > 0.1)
+        & (px[:, 0] >= -0.5)
+        & (px[:, 0] < rig.width - 0.5)
+        & (px[:, 1] >= -0.5)
+        & (px[:, 1] < rig.height - 0.5)
+    )
 
     # visibility: the first solid on the segment camera -> surface point is the occupant
     has_occ = occ_mat >= 0
@@ -134,25 +156,50 @@ def bev_truth(
     visible = torch.zeros(len(xy), dtype=torch.bool)
     idx = torch.nonzero(fov).flatten()
     if len(idx):
-        tt, hit_inst = first_solid(T_world_cam, rig.K(), rig.width, rig.height, target[idx], boxes, inst,
-                                   town.spheres, town.sphere_instance)
+        tt, hit_inst = first_solid(
+            T_world_cam,
+            rig.K(),
+            rig.width,
+            rig.height,
+            target[idx],
+            boxes,
+            inst,
+            town.spheres,
+            town.sphere_instance,
+        )
         vis = (tt >= 1.0 - 1e-3) | (has_occ[idx] & (hit_inst == occ_inst[idx]))
         visible[idx] = vis
 
     lut = scheme.material_bev_lut()  # (n_mat, C)
-    occ_rows = torch.where(has_occ[:, None], lut[occ_mat.clamp(min=0)], torch.zeros(1, lut.shape[1], dtype=torch.bool))
-    occ_is_structure_or_obj = has_occ & torch.isin(occ_mat, torch.tensor([M[s] for s in STRUCTURES + OBJECTS]))
+    occ_rows = torch.where(
+        has_occ[:, None], lut[occ_mat.clamp(min=0)], torch.zeros(1, lut.shape[1], dtype=torch.bool)
+    )
+    occ_is_structure_or_obj = has_occ & torch.isin(
+        occ_mat, torch.tensor([M[s] for s in STRUCTURES + OBJECTS])
+    )
     if scheme.multilabel:
         labels = lut[ground_mat] | occ_rows
         # occupants outside the label set hide what is below them (PON: ignored boxes)
-        ignored = has_occ & ~occ_rows.any(1) & torch.isin(occ_mat, torch.tensor([M[o] for o in OBJECTS]))
+        ignored = (
+            has_occ & ~occ_rows.any(1) & torch.isin(occ_mat, torch.tensor([M[o] for o in OBJECTS]))
+        )
         valid = fov & visible & ~ignored
         return labels.T.reshape(-1, Hb, Wb), valid.reshape(Hb, Wb)
-    ground_id = torch.where(lut[ground_mat].any(1), lut[ground_mat].float().argmax(1), torch.full_like(ground_mat, IGNORE))
-    occ_id = torch.where(occ_rows.any(1), occ_rows.float().argmax(1), torch.full_like(ground_mat, IGNORE))
+    ground_id = torch.where(
+        lut[ground_mat].any(1),
+        lut[ground_mat].float().argmax(1),
+        torch.full_like(ground_mat, IGNORE),
+    )
+    occ_id = torch.where(
+        occ_rows.any(1), occ_rows.float().argmax(1), torch.full_like(ground_mat, IGNORE)
+    )
     ids = torch.where(occ_is_structure_or_obj, occ_id, ground_id)
     if scheme.occlusion_class is not None:
-        ids = torch.where(fov & ~visible, torch.full_like(ids, scheme.bev_classes.index(scheme.occlusion_class)), ids)
+        ids = torch.where(
+            fov & ~visible,
+            torch.full_like(ids, scheme.bev_classes.index(scheme.occlusion_class)),
+            ids,
+        )
         valid = fov & (ids != IGNORE)
     else:
         valid = fov & visible & (ids != IGNORE)

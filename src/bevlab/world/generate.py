@@ -21,7 +21,9 @@ from bevlab.world.town import Town
 from bevlab.world.writer import is_complete, write_sequence
 
 
-def _render_town(spec: DatasetSpec, root: str, split: str, town_idx: int, todo: list[tuple[int, str]]) -> int:
+def _render_town(
+    spec: DatasetSpec, root: str, split: str, town_idx: int, todo: list[tuple[int, str]]
+) -> int:
     torch.set_num_threads(1)
     town = Town.generate(spec.town_seed(split, town_idx), spec.world)
     for q, seq_id in todo:
@@ -29,7 +31,9 @@ def _render_town(spec: DatasetSpec, root: str, split: str, town_idx: int, todo: 
     return len(todo)
 
 
-def generate(spec: DatasetSpec, root: str | Path, splits=None, workers: int = 2, progress: bool = True) -> Path:
+def generate(
+    spec: DatasetSpec, root: str | Path, splits=None, workers: int = 2, progress: bool = True
+) -> Path:
     """Write every missing sequence of ``splits`` (default: all of the spec) under ``root``."""
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
@@ -43,8 +47,13 @@ def generate(spec: DatasetSpec, root: str | Path, splits=None, workers: int = 2,
     total = sum(len(j[2]) for j in jobs)
     if total == 0:
         return root
-    cols = (TextColumn("[bold]world"), BarColumn(), MofNCompleteColumn(), TextColumn("sequences"),
-            TimeRemainingColumn())
+    cols = (
+        TextColumn("[bold]world"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("sequences"),
+        TimeRemainingColumn(),
+    )
     with Progress(*cols, disable=not progress, transient=False) as bar:
         task = bar.add_task("generate", total=total)
         if workers <= 1:
@@ -53,7 +62,10 @@ def generate(spec: DatasetSpec, root: str | Path, splits=None, workers: int = 2,
         else:
             ctx = mp.get_context("fork")
             with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-                futs = [pool.submit(_render_town, spec, str(root), split, t, todo) for split, t, todo in jobs]
+                futs = [
+                    pool.submit(_render_town, spec, str(root), split, t, todo)
+                    for split, t, todo in jobs
+                ]
                 for f in as_completed(futs):
                     bar.advance(task, f.result())
     return root

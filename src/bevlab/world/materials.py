@@ -33,8 +33,16 @@ M = {name: i for i, name in enumerate(MATERIALS)}
 GROUND = ("road", "crossing", "sidewalk", "carpark", "terrain")
 STRUCTURES = ("building", "wall", "fence", "vegetation")
 OBJECTS = (
-    "car", "truck", "bus", "trailer", "construction_vehicle", "pedestrian",
-    "motorcycle", "bicycle", "traffic_cone", "barrier",
+    "car",
+    "truck",
+    "bus",
+    "trailer",
+    "construction_vehicle",
+    "pedestrian",
+    "motorcycle",
+    "bicycle",
+    "traffic_cone",
+    "barrier",
 )
 
 # Real-world sizes (length, width, height) in metres, mean and relative spread.

@@ -32,7 +32,9 @@ def colour_ids(ids: np.ndarray, n: int) -> np.ndarray:
     return pal[np.where(ids >= n, n, ids)]
 
 
-def bev_image(bev: torch.Tensor, valid: torch.Tensor, n: int, multilabel: bool, size: int) -> np.ndarray:
+def bev_image(
+    bev: torch.Tensor, valid: torch.Tensor, n: int, multilabel: bool, size: int
+) -> np.ndarray:
     """RGB (size, size, 3) of a BEV label, forward up."""
     if multilabel:  # show the last set class (objects are drawn over layout)
         idx = torch.arange(1, n + 1)[:, None, None]
@@ -44,11 +46,21 @@ def bev_image(bev: torch.Tensor, valid: torch.Tensor, n: int, multilabel: bool, 
     return np.array(Image.fromarray(img[::-1].astype(np.uint8)).resize((size, size), Image.NEAREST))
 
 
-def contact_sheet(scheme: str, rigs: list[str], seed: int = 0, width: int = 192, height: int = 108) -> np.ndarray:
+def contact_sheet(
+    scheme: str, rigs: list[str], seed: int = 0, width: int = 192, height: int = 108
+) -> np.ndarray:
     rows = []
     for i, rig in enumerate(rigs):
-        spec = DatasetSpec.from_dict({"scheme": scheme, "rig": rig, "width": width, "height": height,
-                                      "frames": 2, "seed": seed})
+        spec = DatasetSpec.from_dict(
+            {
+                "scheme": scheme,
+                "rig": rig,
+                "width": width,
+                "height": height,
+                "frames": 2,
+                "seed": seed,
+            }
+        )
         town = Town.generate(spec.town_seed("train", i), spec.world)
         f = render_sequence(spec, town, 0, "preview").frames[1]
         sch = spec.label_scheme()
@@ -71,17 +83,27 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="outputs/preview.png")
     p.add_argument("--scheme", default="vssim", choices=["nuscenes", "kitti360", "vssim"])
-    p.add_argument("--rigs", nargs="+", default=list(VSSIM_VIEWPOINTS[:1]) + ["vssim_pitch_p10", "vssim_roll_p5",
-                                                                         "nuscenes_front", "kitti360_front"])
+    p.add_argument(
+        "--rigs",
+        nargs="+",
+        default=list(VSSIM_VIEWPOINTS[:1])
+        + ["vssim_pitch_p10", "vssim_roll_p5", "nuscenes_front", "kitti360_front"],
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--scale", type=int, default=2)
     a = p.parse_args(argv)
     torch.set_num_threads(1)
     sheet = contact_sheet(a.scheme, a.rigs, a.seed)
     if a.scale > 1:
-        sheet = np.array(Image.fromarray(sheet).resize((sheet.shape[1] * a.scale, sheet.shape[0] * a.scale), Image.NEAREST))
+        sheet = np.array(
+            Image.fromarray(sheet).resize(
+                (sheet.shape[1] * a.scale, sheet.shape[0] * a.scale), Image.NEAREST
+            )
+        )
     write_png(Path(a.out), sheet)
-    print(f"contact sheet: {a.out} ({len(a.rigs)} rigs; columns: RGB, depth, PV semantics, pseudolabels, BEV)")
+    print(
+        f"contact sheet: {a.out} ({len(a.rigs)} rigs; columns: RGB, depth, PV semantics, pseudolabels, BEV)"
+    )
 
 
 if __name__ == "__main__":

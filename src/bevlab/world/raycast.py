@@ -21,14 +21,14 @@ _EPS = 1e-9
 class Hits:
     """What each ray hit: (N,) tensors unless stated."""
 
-    t: torch.Tensor              # ray parameter of the first hit (inf: sky)
-    material: torch.Tensor       # material id (sky where nothing is hit)
-    instance: torch.Tensor       # instance id, 0 for ground and sky
-    normal: torch.Tensor         # (N, 3) world-frame unit normal
-    point: torch.Tensor          # (N, 3) world-frame hit point
-    ground_t: torch.Tensor       # ray parameter of the ground hit, ignoring solids (inf: none)
+    t: torch.Tensor  # ray parameter of the first hit (inf: sky)
+    material: torch.Tensor  # material id (sky where nothing is hit)
+    instance: torch.Tensor  # instance id, 0 for ground and sky
+    normal: torch.Tensor  # (N, 3) world-frame unit normal
+    point: torch.Tensor  # (N, 3) world-frame hit point
+    ground_t: torch.Tensor  # ray parameter of the ground hit, ignoring solids (inf: none)
     ground_material: torch.Tensor  # ground material behind any solid (sky where no ground)
-    dirs: torch.Tensor           # (N, 3) world-frame ray directions (unnormalised, t = z-depth)
+    dirs: torch.Tensor  # (N, 3) world-frame ray directions (unnormalised, t = z-depth)
 
 
 def _slab(o_, d_, half):
@@ -38,7 +38,9 @@ def _slab(o_, d_, half):
     return torch.minimum(t1, t2), torch.maximum(t1, t2)
 
 
-def ray_box_pairs(origin: torch.Tensor, dirs: torch.Tensor, boxes: torch.Tensor, t_near: float = 1e-3):
+def ray_box_pairs(
+    origin: torch.Tensor, dirs: torch.Tensor, boxes: torch.Tensor, t_near: float = 1e-3
+):
     """Slab test of P (ray, box) pairs against yaw-oriented boxes.
 
     Args:
@@ -61,7 +63,9 @@ def ray_box_pairs(origin: torch.Tensor, dirs: torch.Tensor, boxes: torch.Tensor,
     return torch.where(hit, t_enter, torch.full_like(t_enter, torch.inf)), axis
 
 
-def ray_sphere_pairs(origin: torch.Tensor, dirs: torch.Tensor, spheres: torch.Tensor, t_near: float = 1e-3):
+def ray_sphere_pairs(
+    origin: torch.Tensor, dirs: torch.Tensor, spheres: torch.Tensor, t_near: float = 1e-3
+):
     """First intersection t (P,) of P (ray, sphere) pairs; spheres (P, 4) = (cx, cy, cz, r)."""
     oc = origin - spheres[:, :3]
     a = (dirs * dirs).sum(-1)
@@ -85,8 +89,9 @@ def nearest_per_ray(n_rays: int, ray: torch.Tensor, t: torch.Tensor, *payload: t
     return (t_min, *out)
 
 
-def rect_pairs(c0: torch.Tensor, c1: torch.Tensor, r0: torch.Tensor, r1: torch.Tensor,
-               width: int) -> tuple[torch.Tensor, torch.Tensor]:
+def rect_pairs(
+    c0: torch.Tensor, c1: torch.Tensor, r0: torch.Tensor, r1: torch.Tensor, width: int
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Every (cell, rect) pair of integer rectangles [c0, c1] x [r0, r1] (inclusive; empty
     where c1 < c0 or r1 < r0) on a row-major grid ``width`` wide: cell indices (P,) and
     rect indices (P,)."""
@@ -99,8 +104,9 @@ def rect_pairs(c0: torch.Tensor, c1: torch.Tensor, r0: torch.Tensor, r1: torch.T
     return (r0[rect] + local // ws) * width + c0[rect] + local % ws, rect
 
 
-def image_rects(T_cam_world: torch.Tensor, K: torch.Tensor, width: int, height: int,
-                corners: torch.Tensor) -> tuple[torch.Tensor, ...]:
+def image_rects(
+    T_cam_world: torch.Tensor, K: torch.Tensor, width: int, height: int, corners: torch.Tensor
+) -> tuple[torch.Tensor, ...]:
     """Inclusive pixel rectangles (c0, c1, r0, r1), each (Ns,), bounding each solid's
     projected corners (Ns, 8, 3) world; solids reaching behind the camera get the whole
     image, solids entirely behind it or outside the image an empty rectangle."""
@@ -109,7 +115,9 @@ def image_rects(T_cam_world: torch.Tensor, K: torch.Tensor, width: int, height: 
     uv = (cam[..., :2] / z.clamp(min=1e-3)[..., None]) @ K[:2, :2].T + K[:2, 2]
     behind = (z < 0.05).any(1)
     lo, hi = uv.min(1).values, uv.max(1).values
-    outside = ~behind & ((hi[:, 0] < -0.5) | (lo[:, 0] > width - 0.5) | (hi[:, 1] < -0.5) | (lo[:, 1] > height - 0.5))
+    outside = ~behind & (
+        (hi[:, 0] < -0.5) | (lo[:, 0] > width - 0.5) | (hi[:, 1] < -0.5) | (lo[:, 1] > height - 0.5)
+    )
     empty = (z < 0.05).all(1) | outside
     c0 = torch.where(behind, 0.0, lo[:, 0]).floor().clamp(0, width - 1).long()
     c1 = torch.where(behind, width - 1.0, hi[:, 0]).ceil().clamp(-1, width - 1).long()
@@ -119,8 +127,9 @@ def image_rects(T_cam_world: torch.Tensor, K: torch.Tensor, width: int, height: 
     return c0, c1, r0, r1
 
 
-def image_pairs(T_cam_world: torch.Tensor, K: torch.Tensor, width: int, height: int,
-                corners: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def image_pairs(
+    T_cam_world: torch.Tensor, K: torch.Tensor, width: int, height: int, corners: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Candidate (pixel, solid) pairs: pixels (P,) row-major inside each solid's projected
     bounding rectangle (``image_rects``), and solid indices (P,)."""
     return rect_pairs(*image_rects(T_cam_world, K, width, height, corners), width)
@@ -141,7 +150,9 @@ def box_corners(boxes: torch.Tensor) -> torch.Tensor:
 
 def sphere_corners(spheres: torch.Tensor) -> torch.Tensor:
     """World corners (Ns, 8, 3) of the axis-aligned cubes bounding spheres (Ns, 4)."""
-    sgn = torch.tensor([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=torch.float32)
+    sgn = torch.tensor(
+        [[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=torch.float32
+    )
     return spheres[:, None, :3] + sgn[None] * spheres[:, None, 3:4]
 
 
@@ -162,8 +173,16 @@ def ray_ground(town: Town, origin: torch.Tensor, dirs: torch.Tensor, t_max: floa
     return torch.where(ok, t, torch.full_like(t, torch.inf))
 
 
-def cast(town: Town, T_world_cam: torch.Tensor, K: torch.Tensor, width: int, height: int,
-         boxes: torch.Tensor, box_material: torch.Tensor, box_instance: torch.Tensor) -> Hits:
+def cast(
+    town: Town,
+    T_world_cam: torch.Tensor,
+    K: torch.Tensor,
+    width: int,
+    height: int,
+    boxes: torch.Tensor,
+    box_material: torch.Tensor,
+    box_instance: torch.Tensor,
+) -> Hits:
     """First hits of the camera's pixel rays against the town at one instant.
 
     Rays are those of the pinhole (K, width x height) at ``T_world_cam`` (4, 4), row-major,
@@ -197,7 +216,9 @@ def cast(town: Town, T_world_cam: torch.Tensor, K: torch.Tensor, width: int, hei
     t = torch.minimum(torch.minimum(t_box, t_sph), t_gnd)
     point = origin + t.clamp(max=1e6)[:, None] * dirs
     finite_g = torch.isfinite(t_gnd)
-    gpoint = origin[:2] + torch.where(finite_g, t_gnd, torch.zeros_like(t_gnd))[:, None] * dirs[:, :2]
+    gpoint = (
+        origin[:2] + torch.where(finite_g, t_gnd, torch.zeros_like(t_gnd))[:, None] * dirs[:, :2]
+    )
     ground_mat = torch.where(finite_g, town.material_at(gpoint).long(), torch.full((N,), M["sky"]))
 
     is_box = torch.isfinite(t_box) & (t_box <= t)
@@ -212,9 +233,15 @@ def cast(town: Town, T_world_cam: torch.Tensor, K: torch.Tensor, width: int, hei
     instance = torch.where(is_box, box_instance[gi], instance)
     yaw = boxes[gi, 3]
     ca, sa, zero = torch.cos(yaw), torch.sin(yaw), torch.zeros_like(yaw)
-    n_box = torch.where((axis == 0)[:, None], torch.stack([ca, sa, zero], 1),
-                        torch.where((axis == 1)[:, None], torch.stack([-sa, ca, zero], 1),
-                                    torch.stack([zero, zero, torch.ones_like(yaw)], 1)))
+    n_box = torch.where(
+        (axis == 0)[:, None],
+        torch.stack([ca, sa, zero], 1),
+        torch.where(
+            (axis == 1)[:, None],
+            torch.stack([-sa, ca, zero], 1),
+            torch.stack([zero, zero, torch.ones_like(yaw)], 1),
+        ),
+    )
     n_box = -torch.sign((n_box * dirs).sum(-1, keepdim=True)) * n_box
 
     si = i_sph.clamp(min=0)
@@ -229,13 +256,29 @@ def cast(town: Town, T_world_cam: torch.Tensor, K: torch.Tensor, width: int, hei
     n_g = torch.stack([-gx, -gy, torch.ones_like(gx)], 1)
     n_g = n_g / n_g.norm(dim=1, keepdim=True)
     normal = torch.where(is_box[:, None], n_box, torch.where(is_sph[:, None], n_sph, n_g))
-    return Hits(t=t, material=material, instance=instance, normal=normal, point=point,
-                ground_t=t_gnd, ground_material=ground_mat, dirs=dirs)
+    return Hits(
+        t=t,
+        material=material,
+        instance=instance,
+        normal=normal,
+        point=point,
+        ground_t=t_gnd,
+        ground_material=ground_mat,
+        dirs=dirs,
+    )
 
 
-def first_solid(T_world_cam: torch.Tensor, K: torch.Tensor, width: int, height: int,
-                targets: torch.Tensor, boxes: torch.Tensor, box_instance: torch.Tensor,
-                spheres: torch.Tensor, sphere_instance: torch.Tensor):
+def first_solid(
+    T_world_cam: torch.Tensor,
+    K: torch.Tensor,
+    width: int,
+    height: int,
+    targets: torch.Tensor,
+    boxes: torch.Tensor,
+    box_instance: torch.Tensor,
+    spheres: torch.Tensor,
+    sphere_instance: torch.Tensor,
+):
     """Segments from the camera centre to targets (N, 3) world: parameter in (0, 1] of the
     first solid hit (inf: none) and its instance id (0: none). Used for BEV visibility.
 
@@ -265,7 +308,9 @@ def first_solid(T_world_cam: torch.Tensor, K: torch.Tensor, width: int, height: 
     ray_s, ss = pairs(sphere_corners(spheres))
     t_s = ray_sphere_pairs(origin, dirs[ray_s], spheres[ss], t_near=1e-4)
     t, inst = nearest_per_ray(
-        N, torch.cat([ray_b, ray_s]), torch.cat([t_b, t_s]),
+        N,
+        torch.cat([ray_b, ray_s]),
+        torch.cat([t_b, t_s]),
         torch.cat([box_instance[bb], sphere_instance[ss]]),
     )
     return t, inst.clamp(min=0)

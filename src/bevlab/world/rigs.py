@@ -24,14 +24,22 @@ RIGS: dict[str, CameraRig] = {
     "vssim_bottom": CameraRig("vssim_bottom", **_VS, mount=CameraMount(height=_BOTTOM)),
     "vssim_top_left": CameraRig("vssim_top_left", **_VS, mount=CameraMount(height=_TOP, y=_LEFT)),
     "vssim_roll_p5": CameraRig("vssim_roll_p5", **_VS, mount=CameraMount(height=_TOP, roll=5.0)),
-    "vssim_pitch_m10": CameraRig("vssim_pitch_m10", **_VS, mount=CameraMount(height=_TOP, pitch=-10.0)),
-    "vssim_pitch_m5": CameraRig("vssim_pitch_m5", **_VS, mount=CameraMount(height=_TOP, pitch=-5.0)),
+    "vssim_pitch_m10": CameraRig(
+        "vssim_pitch_m10", **_VS, mount=CameraMount(height=_TOP, pitch=-10.0)
+    ),
+    "vssim_pitch_m5": CameraRig(
+        "vssim_pitch_m5", **_VS, mount=CameraMount(height=_TOP, pitch=-5.0)
+    ),
     "vssim_pitch_p5": CameraRig("vssim_pitch_p5", **_VS, mount=CameraMount(height=_TOP, pitch=5.0)),
-    "vssim_pitch_p10": CameraRig("vssim_pitch_p10", **_VS, mount=CameraMount(height=_TOP, pitch=10.0)),
-    "nuscenes_front": CameraRig("nuscenes_front", width=192, height=108, hfov=64.6,
-                                mount=CameraMount(height=1.51)),
-    "kitti360_front": CameraRig("kitti360_front", width=256, height=68, hfov=103.8,
-                                mount=CameraMount(height=1.55)),
+    "vssim_pitch_p10": CameraRig(
+        "vssim_pitch_p10", **_VS, mount=CameraMount(height=_TOP, pitch=10.0)
+    ),
+    "nuscenes_front": CameraRig(
+        "nuscenes_front", width=192, height=108, hfov=64.6, mount=CameraMount(height=1.51)
+    ),
+    "kitti360_front": CameraRig(
+        "kitti360_front", width=256, height=68, hfov=103.8, mount=CameraMount(height=1.55)
+    ),
 }
 VSSIM_VIEWPOINTS = tuple(k for k in RIGS if k.startswith("vssim_"))
 
@@ -55,11 +63,18 @@ class RigSampler:
     pitch: tuple[float, float] = (-10.0, 10.0)
     yaw: tuple[float, float] = (-5.0, 5.0)
 
-    def sample(self, g: torch.Generator, width: int | None = None, height: int | None = None) -> CameraRig:
+    def sample(
+        self, g: torch.Generator, width: int | None = None, height: int | None = None
+    ) -> CameraRig:
         def u(r):
             return r[0] + (r[1] - r[0]) * torch.rand((), generator=g).item()
 
         base = get_rig(self.base, width, height)
-        m = CameraMount(height=u(self.height), y=u(self.lateral), roll=u(self.roll),
-                        pitch=u(self.pitch), yaw=u(self.yaw))
+        m = CameraMount(
+            height=u(self.height),
+            y=u(self.lateral),
+            roll=u(self.roll),
+            pitch=u(self.pitch),
+            yaw=u(self.yaw),
+        )
         return CameraRig(f"{self.base}_random", base.width, base.height, base.hfov, m)

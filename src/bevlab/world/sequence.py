@@ -19,15 +19,15 @@ class Frame:
     """All products of one frame (H x W images, Hb x Wb BEV)."""
 
     time: float
-    T_world_cam: torch.Tensor     # (4, 4) true pose
-    rgb: torch.Tensor             # (H, W, 3) uint8
-    depth: torch.Tensor           # (H, W) float32 z-depth m, 0 = sky
-    semantics: torch.Tensor       # (H, W) uint8 PV ids, 255 = ignore
-    pseudo: torch.Tensor          # (H, W) uint8 emulated segmenter output
-    depth_pred: torch.Tensor      # (H, W) float32 emulated depth model output
-    instance: torch.Tensor        # (H, W) long
-    bev: torch.Tensor             # (C, Hb, Wb) bool or (Hb, Wb) uint8
-    bev_valid: torch.Tensor       # (Hb, Wb) bool
+    T_world_cam: torch.Tensor  # (4, 4) true pose
+    rgb: torch.Tensor  # (H, W, 3) uint8
+    depth: torch.Tensor  # (H, W) float32 z-depth m, 0 = sky
+    semantics: torch.Tensor  # (H, W) uint8 PV ids, 255 = ignore
+    pseudo: torch.Tensor  # (H, W) uint8 emulated segmenter output
+    depth_pred: torch.Tensor  # (H, W) float32 emulated depth model output
+    instance: torch.Tensor  # (H, W) long
+    bev: torch.Tensor  # (C, Hb, Wb) bool or (Hb, Wb) uint8
+    bev_valid: torch.Tensor  # (Hb, Wb) bool
 
 
 @dataclass
@@ -46,8 +46,9 @@ def sequence_rig(spec: DatasetSpec, town_seed: int, seq: int) -> CameraRig:
     return spec.rig_sampler.sample(g, spec.width, spec.height)
 
 
-def render_sequence(spec: DatasetSpec, town: Town, seq: int, seq_id: str,
-                    rig: CameraRig | None = None) -> RenderedSequence:
+def render_sequence(
+    spec: DatasetSpec, town: Town, seq: int, seq_id: str, rig: CameraRig | None = None
+) -> RenderedSequence:
     """Render sequence ``seq`` of ``town`` (deterministic in the town seed and ``seq``),
     with the spec's rig unless ``rig`` is given."""
     scheme = spec.label_scheme()
@@ -67,10 +68,29 @@ def render_sequence(spec: DatasetSpec, town: Town, seq: int, seq_id: str,
         view = render_view(local, rig, T_world_cam[k], t, fseed)
         sem = pv_lut[view.material]
         fg = torch.Generator().manual_seed(fseed)
-        pseudo = pseudolabels(sem, view.instance, view.depth, pv_lut[view.ground_material], scheme,
-                              spec.pseudolabels, fg)
+        pseudo = pseudolabels(
+            sem,
+            view.instance,
+            view.depth,
+            pv_lut[view.ground_material],
+            scheme,
+            spec.pseudolabels,
+            fg,
+        )
         dpred = predicted_depth(view.depth, errs, fg)
         bev, valid = bev_truth(local, scheme, grid, rig, T_world_cam[k], t)
-        frames.append(Frame(t, T_world_cam[k], view.rgb, view.depth, sem, pseudo, dpred,
-                            view.instance, bev, valid))
+        frames.append(
+            Frame(
+                t,
+                T_world_cam[k],
+                view.rgb,
+                view.depth,
+                sem,
+                pseudo,
+                dpred,
+                view.instance,
+                bev,
+                valid,
+            )
+        )
     return RenderedSequence(seq_id, town.seed, rig, frames)

@@ -40,12 +40,17 @@ class DatasetSpec:
     fps: float = 2.0
     frames: int = 12
     seed: int = 0
-    splits: dict[str, SplitSpec] = field(default_factory=lambda: {
-        "train": SplitSpec(24, 4), "val": SplitSpec(4, 3), "test": SplitSpec(4, 3)})
+    splits: dict[str, SplitSpec] = field(
+        default_factory=lambda: {
+            "train": SplitSpec(24, 4),
+            "val": SplitSpec(4, 3),
+            "test": SplitSpec(4, 3),
+        }
+    )
     world: WorldConfig = field(default_factory=WorldConfig)
     pseudolabels: PseudoLabelConfig = field(default_factory=PseudoLabelConfig)
     depth_model: str = "large"
-    rig_sampler: RigSampler | None = None   # random rig per sequence (viewpoint augmentation)
+    rig_sampler: RigSampler | None = None  # random rig per sequence (viewpoint augmentation)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> DatasetSpec:
@@ -58,7 +63,9 @@ class DatasetSpec:
         known = {f for f in cls.__dataclass_fields__}
         unknown = set(d) - known
         if unknown:
-            raise ValueError(f"unknown dataset.world key(s) {sorted(unknown)}; expected {sorted(known)}")
+            raise ValueError(
+                f"unknown dataset.world key(s) {sorted(unknown)}; expected {sorted(known)}"
+            )
         spec = _from_dict(cls, {k: v for k, v in d.items()})
         spec.world, spec.pseudolabels, spec.rig_sampler = world, pl, rs
         if splits is not None:
@@ -71,12 +78,18 @@ class DatasetSpec:
         get_rig(self.rig)
         self.bev_grid()
         if self.depth_model not in DEPTH_PRESETS:
-            raise ValueError(f"dataset.world.depth_model: expected one of {sorted(DEPTH_PRESETS)}, got '{self.depth_model}'")
+            raise ValueError(
+                f"dataset.world.depth_model: expected one of {sorted(DEPTH_PRESETS)}, got '{self.depth_model}'"
+            )
         if self.fps <= 0 or self.frames < 1:
-            raise ValueError(f"dataset.world: fps must be > 0 and frames >= 1, got fps={self.fps}, frames={self.frames}")
+            raise ValueError(
+                f"dataset.world: fps must be > 0 and frames >= 1, got fps={self.fps}, frames={self.frames}"
+            )
         for name in self.splits:
             if name not in SPLIT_SEED_OFFSET:
-                raise ValueError(f"dataset.world.splits: unknown split '{name}', expected {sorted(SPLIT_SEED_OFFSET)}")
+                raise ValueError(
+                    f"dataset.world.splits: unknown split '{name}', expected {sorted(SPLIT_SEED_OFFSET)}"
+                )
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -90,7 +103,12 @@ class DatasetSpec:
         return get_scheme(self.scheme)
 
     def bev_grid(self) -> BEVGrid:
-        return BEVGrid(x=tuple(self.grid_x), y=tuple(self.grid_y), resolution=self.resolution, z=tuple(self.grid_z))
+        return BEVGrid(
+            x=tuple(self.grid_x),
+            y=tuple(self.grid_y),
+            resolution=self.resolution,
+            z=tuple(self.grid_z),
+        )
 
     def camera_rig(self) -> CameraRig:
         return get_rig(self.rig, self.width, self.height)
@@ -104,4 +122,8 @@ class DatasetSpec:
     def sequence_ids(self, split: str) -> list[tuple[int, int, str]]:
         """(town index, sequence index, sequence id) of every sequence of a split."""
         s = self.splits[split]
-        return [(t, q, f"{split}_{t:03d}_{q:02d}") for t in range(s.towns) for q in range(s.sequences_per_town)]
+        return [
+            (t, q, f"{split}_{t:03d}_{q:02d}")
+            for t in range(s.towns)
+            for q in range(s.sequences_per_town)
+        ]

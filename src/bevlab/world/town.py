@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import torch
 
 from bevlab.world.config import WorldConfig
-from bevlab.world.materials import M, OBJECT_SIZES
+from bevlab.world.materials import OBJECT_SIZES, M
 
 
 @dataclass
@@ -31,8 +31,8 @@ class Road:
 
     points: torch.Tensor
     arc: torch.Tensor
-    lanes: int                   # lanes per direction
-    parking: float               # width (m) of the parking strip on each side (0: none)
+    lanes: int  # lanes per direction
+    parking: float  # width (m) of the parking strip on each side (0: none)
     sidewalk: float
 
     LANE = 3.25  # lane width (m)
@@ -72,7 +72,7 @@ class Agents:
     road: torch.Tensor
     s0: torch.Tensor
     lateral: torch.Tensor
-    speed: torch.Tensor          # m/s along the road's arc (negative: against it)
+    speed: torch.Tensor  # m/s along the road's arc (negative: against it)
     size: torch.Tensor
     material: torch.Tensor
     instance: torch.Tensor
@@ -82,8 +82,15 @@ class Agents:
 
     def subset(self, keep: torch.Tensor) -> Agents:
         """The agents selected by the boolean mask ``keep`` (Na,)."""
-        return Agents(self.road[keep], self.s0[keep], self.lateral[keep], self.speed[keep],
-                      self.size[keep], self.material[keep], self.instance[keep])
+        return Agents(
+            self.road[keep],
+            self.s0[keep],
+            self.lateral[keep],
+            self.speed[keep],
+            self.size[keep],
+            self.material[keep],
+            self.instance[keep],
+        )
 
 
 @dataclass
@@ -98,17 +105,17 @@ class Town:
     material: torch.Tensor
     paint: torch.Tensor
     height: torch.Tensor
-    edge: torch.Tensor               # (Hr, Wr) distance (m) to the nearest road edge (< 0 on roads)
+    edge: torch.Tensor  # (Hr, Wr) distance (m) to the nearest road edge (< 0 on roads)
     roads: list[Road]
-    boxes: torch.Tensor              # (Nb, 7) static boxes
+    boxes: torch.Tensor  # (Nb, 7) static boxes
     box_material: torch.Tensor
     box_instance: torch.Tensor
-    spheres: torch.Tensor            # (Ns, 4)
+    spheres: torch.Tensor  # (Ns, 4)
     sphere_material: torch.Tensor
     sphere_instance: torch.Tensor
     agents: Agents
-    hills: torch.Tensor              # (4, 4) rows (amplitude, kx, ky, phase) of the height field
-    grade: torch.Tensor              # (2,) town-wide slope (dz/dx, dz/dy)
+    hills: torch.Tensor  # (4, 4) rows (amplitude, kx, ky, phase) of the height field
+    grade: torch.Tensor  # (2,) town-wide slope (dz/dx, dz/dy)
     style: dict
 
     # ------------------------------------------------------------------ lookups
@@ -203,7 +210,9 @@ class _TownBuilder:
         return self.u() < p
 
     def choice(self, options, weights=None):
-        w = torch.tensor(weights if weights is not None else [1.0] * len(options), dtype=torch.float)
+        w = torch.tensor(
+            weights if weights is not None else [1.0] * len(options), dtype=torch.float
+        )
         return options[torch.multinomial(w, 1, generator=self.g).item()]
 
     def build(self) -> Town:
@@ -215,12 +224,26 @@ class _TownBuilder:
         self._heights()
         hills, grade = self._height_field()
         self.town = Town(
-            seed=self.seed, cfg=cfg, x0=self.x0, y0=self.y0, res=self.res,
-            material=self.material, paint=self.paint, height=self.height_off, edge=self.edge,
-            roads=self.roads, boxes=torch.zeros(0, 7), box_material=torch.zeros(0, dtype=torch.long),
-            box_instance=torch.zeros(0, dtype=torch.long), spheres=torch.zeros(0, 4),
-            sphere_material=torch.zeros(0, dtype=torch.long), sphere_instance=torch.zeros(0, dtype=torch.long),
-            agents=None, hills=hills, grade=grade, style=self._style(),
+            seed=self.seed,
+            cfg=cfg,
+            x0=self.x0,
+            y0=self.y0,
+            res=self.res,
+            material=self.material,
+            paint=self.paint,
+            height=self.height_off,
+            edge=self.edge,
+            roads=self.roads,
+            boxes=torch.zeros(0, 7),
+            box_material=torch.zeros(0, dtype=torch.long),
+            box_instance=torch.zeros(0, dtype=torch.long),
+            spheres=torch.zeros(0, 4),
+            sphere_material=torch.zeros(0, dtype=torch.long),
+            sphere_instance=torch.zeros(0, dtype=torch.long),
+            agents=None,
+            hills=hills,
+            grade=grade,
+            style=self._style(),
         )
         self.occupied = torch.zeros(self.shape, dtype=torch.bool)
         self._buildings_and_walls()
@@ -234,7 +257,9 @@ class _TownBuilder:
         t.box_instance = torch.arange(1, len(self.boxes) + 1, dtype=torch.long)
         t.spheres = torch.tensor(self.spheres, dtype=torch.float32).reshape(-1, 4)
         t.sphere_material = torch.tensor(self.sphere_mat, dtype=torch.long)
-        t.sphere_instance = torch.arange(len(self.boxes) + 1, len(self.boxes) + len(self.spheres) + 1)
+        t.sphere_instance = torch.arange(
+            len(self.boxes) + 1, len(self.boxes) + len(self.spheres) + 1
+        )
         offset = len(self.boxes) + len(self.spheres)
         agents.instance = agents.instance + offset
         t.agents = agents
@@ -259,7 +284,9 @@ class _TownBuilder:
             x, y = pts[-1]
             pts.append((x + step * math.cos(heading), y + step * math.sin(heading)))
             left -= 1
-        roads.append(self._road(pts, self.choice([1, 2], [0.6, 0.4]), self._parking(), self.u(2.0, 4.0)))
+        roads.append(
+            self._road(pts, self.choice([1, 2], [0.6, 0.4]), self._parking(), self.u(2.0, 4.0))
+        )
         main = roads[0]
         # cross roads: straight, through points of the main road, spaced apart
         n_cross = self.choice([1, 2, 3], [0.3, 0.45, 0.25])
@@ -281,7 +308,14 @@ class _TownBuilder:
                 keep &= ts >= 0 if self.chance(0.5) else ts <= 0
             line = line[keep]
             if len(line) > 5:
-                roads.append(self._road(line.tolist(), self.choice([1, 2], [0.75, 0.25]), self._parking(), self.u(1.8, 3.5)))
+                roads.append(
+                    self._road(
+                        line.tolist(),
+                        self.choice([1, 2], [0.75, 0.25]),
+                        self._parking(),
+                        self.u(1.8, 3.5),
+                    )
+                )
         self.intersections = [(0, i, s) for i, s in zip(range(1, len(roads)), sorted(chosen))]
         return roads
 
@@ -308,7 +342,9 @@ class _TownBuilder:
         self.lat = torch.zeros(self.shape)
         self.arc = torch.zeros(self.shape)
         self.road_id = torch.full(self.shape, -1, dtype=torch.long)
-        self.on_roads = torch.zeros(self.shape, dtype=torch.int8)  # how many road surfaces cover a cell
+        self.on_roads = torch.zeros(
+            self.shape, dtype=torch.int8
+        )  # how many road surfaces cover a cell
         for k, road in enumerate(self.roads):
             reach = road.half_width + road.sidewalk + 20.0
             best = torch.full(self.shape, 1e4)
@@ -360,8 +396,11 @@ class _TownBuilder:
             side = 1.0 if self.chance(0.5) else -1.0
             lat0 = main.half_width + main.sidewalk
             sel = (
-                (self.road_id == 0) & (self.arc >= s0) & (self.arc <= s0 + length)
-                & (self.lat * side >= lat0) & (self.lat * side <= lat0 + depth)
+                (self.road_id == 0)
+                & (self.arc >= s0)
+                & (self.arc <= s0 + length)
+                & (self.lat * side >= lat0)
+                & (self.lat * side <= lat0 + depth)
                 & (self.material == M["terrain"])
             )
             if sel.sum() > 100:
@@ -376,7 +415,7 @@ class _TownBuilder:
         for k, road in enumerate(self.roads):
             hw[self.road_id == k] = road.half_width
         centre = (self.lat.abs() < 0.08) & ((self.arc % 9.0) < 3.0)
-        edge_line = ((self.lat.abs() - (hw - 0.3)).abs() < 0.08)
+        edge_line = (self.lat.abs() - (hw - 0.3)).abs() < 0.08
         self.paint |= single & (centre | edge_line)
         # zebra crossings on every road just outside each intersection
         self.crossing = torch.zeros(self.shape, dtype=torch.bool)
@@ -417,7 +456,14 @@ class _TownBuilder:
             lam = self.u(80, 220)
             ang = self.u(0, 2 * math.pi)
             k = 2 * math.pi / lam
-            hills.append([g.undulation * self.u(0.3, 1.0) / 2, k * math.cos(ang), k * math.sin(ang), self.u(0, 6.283)])
+            hills.append(
+                [
+                    g.undulation * self.u(0.3, 1.0) / 2,
+                    k * math.cos(ang),
+                    k * math.sin(ang),
+                    self.u(0, 6.283),
+                ]
+            )
         return torch.tensor(hills), grade
 
     def _style(self) -> dict:
@@ -493,14 +539,27 @@ class _TownBuilder:
                         cx, cy, yaw = float(p[0]), float(p[1]), float(h)
                         pts = self._footprint_points(cx, cy, yaw, width, depth)
                         if self._free(pts, road.sidewalk + 0.8):
-                            self._add_box("building", cx, cy, yaw, width, depth, self.u(4, 20) * tall, sink=0.5)
+                            self._add_box(
+                                "building",
+                                cx,
+                                cy,
+                                yaw,
+                                width,
+                                depth,
+                                self.u(4, 20) * tall,
+                                sink=0.5,
+                            )
                             self._occupy(cx, cy, yaw, width, depth)
                         s += width + self.u(1, 6)
                     else:
                         length = self.u(6, 18)
                         kind = self.choice(["wall", "fence", None], [0.4, 0.4, 0.2])
                         if kind is not None:
-                            thick, height = (0.3, self.u(1.5, 2.6)) if kind == "wall" else (0.12, self.u(1.0, 1.6))
+                            thick, height = (
+                                (0.3, self.u(1.5, 2.6))
+                                if kind == "wall"
+                                else (0.12, self.u(1.0, 1.6))
+                            )
                             lat = side * (road.half_width + road.sidewalk + self.u(0.8, 3.0))
                             p, h = road.at(torch.tensor(s + length / 2), torch.tensor(lat))
                             cx, cy, yaw = float(p[0]), float(p[1]), float(h)
@@ -544,7 +603,16 @@ class _TownBuilder:
                 p, h = road.at(torch.tensor(s + length / 2), torch.tensor(lat))
                 pts = self._footprint_points(float(p[0]), float(p[1]), float(h), length, 0.8)
                 if self._free(pts, road.sidewalk + 0.1):
-                    self._add_box("vegetation", float(p[0]), float(p[1]), float(h), length, 0.8, self.u(0.8, 1.4), sink=0.2)
+                    self._add_box(
+                        "vegetation",
+                        float(p[0]),
+                        float(p[1]),
+                        float(h),
+                        length,
+                        0.8,
+                        self.u(0.8, 1.4),
+                        sink=0.2,
+                    )
                     self._occupy(float(p[0]), float(p[1]), float(h), length, 0.8)
 
     def _parked_vehicles(self) -> None:
@@ -557,12 +625,16 @@ class _TownBuilder:
                 while s < road.length:
                     if self.chance(0.5 * dens):  # a stretch of parked vehicles
                         for _ in range(int(self.u(2, 7))):
-                            cls = self.choice(["car", "truck", "trailer", "bus", "motorcycle", "bicycle"],
-                                              [0.78, 0.06, 0.05, 0.02, 0.05, 0.04])
+                            cls = self.choice(
+                                ["car", "truck", "trailer", "bus", "motorcycle", "bicycle"],
+                                [0.78, 0.06, 0.05, 0.02, 0.05, 0.04],
+                            )
                             l, w, h = self._size(cls)
                             lat = side * (road.half_width - road.parking / 2)
                             p, hd = road.at(torch.tensor(s + l / 2), torch.tensor(lat))
-                            near_junction = self.town.material_at(p) == M["crossing"] or self._near_junction(p)
+                            near_junction = self.town.material_at(p) == M[
+                                "crossing"
+                            ] or self._near_junction(p)
                             if not near_junction:
                                 yaw = float(hd) + (0.0 if side < 0 else math.pi)
                                 self._add_box(cls, float(p[0]), float(p[1]), yaw, l, w, h)
@@ -576,8 +648,15 @@ class _TownBuilder:
                     if self.chance(0.65):
                         l, w, h = self._size(self.choice(["car", "truck"], [0.93, 0.07]))
                         p, hd = main.at(torch.tensor(s), torch.tensor(side * row))
-                        self._add_box("car" if l < 6 else "truck", float(p[0]), float(p[1]),
-                                      float(hd) + math.pi / 2 + self.n(0.05), l, w, h)
+                        self._add_box(
+                            "car" if l < 6 else "truck",
+                            float(p[0]),
+                            float(p[1]),
+                            float(hd) + math.pi / 2 + self.n(0.05),
+                            l,
+                            w,
+                            h,
+                        )
                     s += 2.7
 
     def _near_junction(self, p: torch.Tensor) -> bool:
@@ -598,10 +677,14 @@ class _TownBuilder:
                 self._add_box("traffic_cone", float(p[0]), float(p[1]), 0.0, l, w, h)
             if self.chance(0.8):
                 l, w, h = self._size("construction_vehicle")
-                p, hd = road.at(torch.tensor(s + 8.0), torch.tensor(side * (road.half_width - w / 2 - 0.9)))
+                p, hd = road.at(
+                    torch.tensor(s + 8.0), torch.tensor(side * (road.half_width - w / 2 - 0.9))
+                )
                 self._add_box("construction_vehicle", float(p[0]), float(p[1]), float(hd), l, w, h)
             for i in range(int(self.u(2, 5))):
-                p, hd = road.at(torch.tensor(s + i * 2.6), torch.tensor(side * (road.half_width + 0.3)))
+                p, hd = road.at(
+                    torch.tensor(s + i * 2.6), torch.tensor(side * (road.half_width + 0.3))
+                )
                 l, w, h = self._size("barrier")
                 self._add_box("barrier", float(p[0]), float(p[1]), float(hd), l, w, h)
 
@@ -617,14 +700,32 @@ class _TownBuilder:
                     lat = road.lane_lateral(lane, direction)
                     s = self.u(0, 25)
                     while s < road.length:
-                        cls = self.choice(["car", "truck", "bus", "motorcycle", "bicycle", "construction_vehicle"],
-                                          [0.74, 0.08, 0.06, 0.05, 0.04, 0.03])
+                        cls = self.choice(
+                            [
+                                "car",
+                                "truck",
+                                "bus",
+                                "motorcycle",
+                                "bicycle",
+                                "construction_vehicle",
+                            ],
+                            [0.74, 0.08, 0.06, 0.05, 0.04, 0.03],
+                        )
                         l, w, h = self._size(cls)
                         v = speed if cls != "bicycle" else direction * min(abs(speed), 5.0)
                         rows.append((k, s, lat, v, (l, w, h), cls))
                         if cls == "truck" and self.chance(0.4):
                             lt, wt, ht = self._size("trailer")
-                            rows.append((k, s - direction * (l / 2 + lt / 2 + 0.6), lat, v, (lt, wt, ht), "trailer"))
+                            rows.append(
+                                (
+                                    k,
+                                    s - direction * (l / 2 + lt / 2 + 0.6),
+                                    lat,
+                                    v,
+                                    (lt, wt, ht),
+                                    "trailer",
+                                )
+                            )
                             s += lt
                         s += l + self.u(12, 70) / dens_v
             for side in (-1.0, 1.0):
@@ -639,15 +740,26 @@ class _TownBuilder:
                 road = self.roads[a]
                 lat = self.u(-road.half_width, road.half_width)
                 gap = self.roads[b].half_width + self.roads[b].sidewalk + 2.0
-                rows.append((a, s + gap * (1 if self.chance(0.5) else -1), lat, 0.0,
-                             self._size("pedestrian"), "pedestrian"))
+                rows.append(
+                    (
+                        a,
+                        s + gap * (1 if self.chance(0.5) else -1),
+                        lat,
+                        0.0,
+                        self._size("pedestrian"),
+                        "pedestrian",
+                    )
+                )
         if not rows:
             z = torch.zeros(0)
             return Agents(z.long(), z, z, z, torch.zeros(0, 3), z.long(), z.long())
         road, s0, lat, v, size, cls = zip(*rows)
         return Agents(
-            road=torch.tensor(road), s0=torch.tensor(s0, dtype=torch.float32),
-            lateral=torch.tensor(lat, dtype=torch.float32), speed=torch.tensor(v, dtype=torch.float32),
-            size=torch.tensor(size, dtype=torch.float32), material=torch.tensor([M[c] for c in cls]),
+            road=torch.tensor(road),
+            s0=torch.tensor(s0, dtype=torch.float32),
+            lateral=torch.tensor(lat, dtype=torch.float32),
+            speed=torch.tensor(v, dtype=torch.float32),
+            size=torch.tensor(size, dtype=torch.float32),
+            material=torch.tensor([M[c] for c in cls]),
             instance=torch.arange(1, len(rows) + 1),
         )

@@ -12,7 +12,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from bevlab.data.encodings import DEPTH_SCALE, atomic_write_bytes, encode_depth, encode_multilabel, write_png
+from bevlab.data.encodings import (
+    DEPTH_SCALE,
+    atomic_write_bytes,
+    encode_depth,
+    encode_multilabel,
+    write_png,
+)
 from bevlab.world.sequence import RenderedSequence
 from bevlab.world.spec import FORMAT_VERSION, DatasetSpec
 
@@ -51,15 +57,26 @@ def write_sequence(root: Path, spec: DatasetSpec, seq: RenderedSequence) -> Path
         "pv_classes": list(scheme.pv_classes),
         "ignore_index": 255,
         "depth_scale": DEPTH_SCALE,
-        "rig": {"name": rig.name, "width": rig.width, "height": rig.height, "hfov": rig.hfov,
-                "mount": vars(rig.mount)},
+        "rig": {
+            "name": rig.name,
+            "width": rig.width,
+            "height": rig.height,
+            "hfov": rig.hfov,
+            "mount": vars(rig.mount),
+        },
         "K": rig.K().tolist(),
         "T_bev_cam": rig.T_bev_cam().tolist(),
-        "grid": {"x": list(spec.grid_x), "y": list(spec.grid_y), "resolution": spec.resolution,
-                 "z": list(spec.grid_z)},
+        "grid": {
+            "x": list(spec.grid_x),
+            "y": list(spec.grid_y),
+            "resolution": spec.resolution,
+            "z": list(spec.grid_z),
+        },
         "fps": spec.fps,
-        "frames": [{"index": k, "time": round(f.time, 6), "T_world_cam": f.T_world_cam.tolist()}
-                   for k, f in enumerate(seq.frames)],
+        "frames": [
+            {"index": k, "time": round(f.time, 6), "T_world_cam": f.T_world_cam.tolist()}
+            for k, f in enumerate(seq.frames)
+        ],
     }
     atomic_write_bytes(d / "meta.json", json.dumps(meta, indent=1, sort_keys=True).encode())
     return d

@@ -1,0 +1,4 @@
+terms:
+  bce:
+    term: {_target_: bevlab.losses.BalancedBCE}
+    weight: 1.0

@@ -1,0 +1,219 @@
+"""Dataset over the synthetic world's on-disk format (see ``bevlab.world.writer``).
+
+One sample = one reference frame t of a sequence and its target frames t + offset
+(offsets clipped at the sequence ends). Keys follow DESIGN.md ("Batch"):
+    image (3, H, W) float in [0, 1], K (3, 3), T_bev_cam (4, 4) nominal,
+    tgt_depth (S, H, W) metres (0 = none), tgt_K (S, 3, 3), T_ref_tgt (S, 4, 4),
+    tgt_semantics (S, C, H, W) bool (multilabel) or (S, H, W) long BEV ids (255 ignore),
+    tgt_valid (S, H, W) bool, and, only when ``load_bev``, bev_target
+    ((C, Hb, Wb) bool or (Hb, Wb) long) and bev_valid (Hb, Wb); meta: sample ids.
+PV targets are mapped to BEV classes by the label scheme's ``pv_to_bev``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+from torch.utils.data import Dataset
+
+from bevlab.data.encodings import decode_depth, decode_multilabel, read_png
+from bevlab.geometry import perturb_pose, relative_pose
+from bevlab.world.schemes import IGNORE, get_scheme
+
+
+@dataclass
+class TargetConfig:
+    """Ablation hooks of the rendering supervision (thesis Tables 3.8, 3.10-3.12)."""
+
+    offsets: tuple[int, ...] = (-1, 0, 1, 2, 3, 4, 5, 6)
+    depth_source: str = "pred"  # gt | pred (the emulated depth model)
+    depth_noise: float = 0.0  # additive Gaussian sigma (m)
+    pose_trans_sigma: float = 0.0  # per target frame (m)
+    pose_rot_sigma: float = 0.0  # per axis (degrees)
+    pv_source: str = "pseudo"  # gt | pseudo
+
+    def __post_init__(self) -> None:
+        self.offsets = tuple(int(o) for o in self.offsets)
+        if not self.offsets:
+            raise ValueError("ablation.offsets: expected a non-empty list of frame offsets, got []")
+        if len(set(self.offsets)) != len(self.offsets):
+            raise ValueError(f"ablation.offsets: duplicate offsets in {list(self.offsets)}")
+        if self.depth_source not in ("gt", "pred"):
+            raise ValueError(
+                f"ablation.depth_source: expected 'gt' or 'pred', got '{self.depth_source}'"
+            )
+        if self.pv_source not in ("gt", "pseudo"):
+            raise ValueError(
+                f"ablation.pv_source: expected 'gt' or 'pseudo', got '{self.pv_source}'"
+            )
+        for k in ("depth_noise", "pose_trans_sigma", "pose_rot_sigma"):
+            if getattr(self, k) < 0:
+                raise ValueError(f"ablation.{k}: expected >= 0, got {getattr(self, k)}")
+
+
+@dataclass
+class SyntheticSequences(Dataset):
+    """Samples of one split. ``frames``: optional list of (seq_id, frame) references to use."""
+
+    root: Path
+    split: str
+    targets: TargetConfig = field(default_factory=TargetConfig)
+    load_bev: bool = True
+    with_targets: bool = True
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        self.root = Path(self.root)
+        split_dir = self.root / self.split
+        metas = sorted(split_dir.glob("*/meta.json"))
+        if not metas:
+            raise FileNotFoundError(
+                f"{split_dir}: no sequences (expected <seq_id>/meta.json folders); generate them with "
+                f"'python -m bevlab.world.generate root={self.root}'"
+            )
+        self.meta = {}
+        self.index: list[tuple[str, int]] = []
+        for m in metas:
+            meta = json.loads(m.read_text())
+            self.meta[meta["seq_id"]] = meta
+            self.index += [(meta["seq_id"], k) for k in range(len(meta["frames"]))]
+        first = next(iter(self.meta.values()))
+        self.scheme = get_scheme(first["scheme"])
+        self.multilabel = first["multilabel"]
+        self.num_classes = len(first["bev_classes"])
+        self._pv_lut = (
+            self.scheme.pv_to_bev_lut().bool() if self.multilabel else self.scheme.pv_to_bev_ids()
+        )
+        self._pv_ok = self.scheme.pv_valid_ids()
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def select(self, refs: list[tuple[str, int]]) -> SyntheticSequences:
+        """A view of this dataset restricted to the reference frames ``refs``."""
+        sub = SyntheticSequences.__new__(SyntheticSequences)
+        sub.__dict__.update(self.__dict__)
+        sub.index = list(refs)
+        return sub
+
+    def _path(self, seq_id: str, folder: str, k: int) -> Path:
+        return self.root / self.split / seq_id / folder / f"{k:06d}.png"
+
+    def _pv_targets(self, ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        ids = ids.long()
+        valid = self._pv_ok[ids]
+        if self.multilabel:
+            return self._pv_lut[ids.clamp(max=self._pv_lut.shape[0] - 1)].permute(2, 0, 1), valid
+        return self._pv_lut[ids], valid
+
+    def __getitem__(self, i: int) -> dict:
+        seq_id, t = self.index[i]
+        meta = self.meta[seq_id]
+        K = torch.tensor(meta["K"])
+        T_world = torch.tensor([f["T_world_cam"] for f in meta["frames"]])
+        rgb = (
+            torch.from_numpy(read_png(self._path(seq_id, "rgb", t))).permute(2, 0, 1).float()
+            / 255.0
+        )
+        H, W = rgb.shape[1:]
+        if meta["rig"]["width"] != W or meta["rig"]["height"] != H:
+            raise ValueError(
+                f"{self._path(seq_id, 'rgb', t)}: image is {W}x{H} but its K is for "
+                f"{meta['rig']['width']}x{meta['rig']['height']}"
+            )
+        if not torch.isfinite(T_world).all():
+            raise ValueError(
+                f"{self.root / self.split / seq_id / 'meta.json'}: a pose T_world_cam contains NaN/inf"
+            )
+        out = {
+            "image": rgb,
+            "K": K,
+            "T_bev_cam": torch.tensor(meta["T_bev_cam"]),
+            "meta": {"seq_id": seq_id, "frame": t},
+        }
+        if self.with_targets:
+            g = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
+            n = len(meta["frames"])
+            tgt = [min(max(t + o, 0), n - 1) for o in self.targets.offsets]
+            depth_dir = "depth" if self.targets.depth_source == "gt" else "depth_pred"
+            pv_dir = "semantics" if self.targets.pv_source == "gt" else "pseudo"
+            depths, sems, valids = [], [], []
+            for k in tgt:
+                d = decode_depth(read_png(self._path(seq_id, depth_dir, k)), meta["depth_scale"])
+                if self.targets.depth_noise > 0:
+                    d = torch.where(
+                        d > 0,
+                        (d + self.targets.depth_noise * torch.randn(d.shape, generator=g)).clamp(
+                            min=0.1
+                        ),
+                        d,
+                    )
+                sem, ok = self._pv_targets(
+                    torch.from_numpy(read_png(self._path(seq_id, pv_dir, k)))
+                )
+                depths.append(d)
+                sems.append(sem)
+                valids.append(ok & (d > 0))
+            T_ref_tgt = relative_pose(T_world[t], T_world[tgt])
+            if self.targets.pose_trans_sigma > 0 or self.targets.pose_rot_sigma > 0:
+                noisy = perturb_pose(
+                    T_ref_tgt, self.targets.pose_trans_sigma, self.targets.pose_rot_sigma, g
+                )
+                is_ref = torch.tensor([k == t for k in tgt])
+                T_ref_tgt = torch.where(is_ref[:, None, None], T_ref_tgt, noisy)
+            out.update(
+                tgt_depth=torch.stack(depths),
+                tgt_K=K.expand(len(tgt), 3, 3).clone(),
+                T_ref_tgt=T_ref_tgt,
+                tgt_semantics=torch.stack(sems),
+                tgt_valid=torch.stack(valids),
+            )
+        if self.load_bev:
+            path = self._path(seq_id, "bev", t)
+            raw = read_png(path)
+            if self.multilabel:
+                labels, valid = decode_multilabel(raw, self.num_classes, path)
+                out.update(bev_target=labels, bev_valid=valid)
+            else:
+                ids = torch.from_numpy(raw).long()
+                bad = (ids >= self.num_classes) & (ids != IGNORE)
+                if bad.any():
+                    raise ValueError(
+                        f"{path}: label ids {ids[bad].unique().tolist()} outside 0..{self.num_classes - 1} and 255"
+                    )
+                out.update(bev_target=ids, bev_valid=ids != IGNORE)
+        return out
+
+
+def label_fraction(
+    refs: list[tuple[str, int]],
+    fraction: float,
+    rule: str = "first",
+    seed: int = 0,
+    frames_per_sequence: int | None = None,
+) -> list[tuple[str, int]]:
+    """The labelled subset of reference frames.
+
+    ``first`` (Semi-BEVseg's rule): the first ceil(fraction * n) frames of each sequence
+    (at least one). ``random``: a seeded random subset of the same size overall.
+    """
+    if not 0.0 < fraction <= 1.0:
+        raise ValueError(f"label fraction must be in (0, 1], got {fraction}")
+    by_seq: dict[str, list[int]] = {}
+    for s, k in refs:
+        by_seq.setdefault(s, []).append(k)
+    if rule == "first":
+        out = []
+        for s, ks in by_seq.items():
+            ks = sorted(ks)
+            out += [(s, k) for k in ks[: max(1, math.ceil(fraction * len(ks)))]]
+        return out
+    if rule == "random":
+        n = max(1, round(fraction * len(refs)))
+        g = torch.Generator().manual_seed(seed)
+        return [refs[i] for i in sorted(torch.randperm(len(refs), generator=g)[:n].tolist())]
+    raise ValueError(f"label fraction rule must be 'first' or 'random', got '{rule}'")

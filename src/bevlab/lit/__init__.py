@@ -1,0 +1,1 @@
+"""The LightningModule (``task``) and callbacks."""

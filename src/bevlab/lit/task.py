@@ -1,0 +1,124 @@
+"""BEVTask: one LightningModule for RendBEV pretraining, supervised training and fine-tuning.
+
+Modes: ``rendbev`` (the BEV output is rendered into target views and supervised with PV
+targets; a batch that carries BEV labels is refused), ``supervised`` (BEV labels from
+scratch), ``finetune`` (supervised, initialised from ``init_ckpt``). Losses are named,
+weighted terms; validation accumulates masked IoU over the whole split.
+"""
+
+from __future__ import annotations
+
+import time
+
+import lightning as L
+import torch
+from torch import nn
+
+from bevlab.metrics import MaskedIoU
+
+
+class BEVTask(L.LightningModule):
+    def __init__(
+        self,
+        model: nn.Module,
+        renderer: nn.Module | None,
+        loss_terms: dict[str, nn.Module],
+        loss_weights: dict[str, float],
+        mode: str,
+        num_classes: int,
+        multilabel: bool,
+        class_names: list[str],
+        lr: float = 2e-3,
+        weight_decay: float = 1e-4,
+        max_steps: int = 1000,
+        init_ckpt: str | None = None,
+    ):
+        super().__init__()
+        if mode not in ("rendbev", "supervised", "finetune"):
+            raise ValueError(f"mode: expected rendbev, supervised or finetune, got '{mode}'")
+        if mode == "rendbev" and renderer is None:
+            raise ValueError("mode=rendbev needs a renderer (config group 'renderer')")
+        self.model, self.renderer = model, renderer
+        self.loss_terms = nn.ModuleDict(loss_terms)
+        self.loss_weights = dict(loss_weights)
+        self.mode, self.num_classes, self.multilabel = mode, num_classes, multilabel
+        self.class_names = list(class_names)
+        self.lr, self.weight_decay, self.max_steps = lr, weight_decay, max_steps
+        self.val_iou = MaskedIoU(num_classes, multilabel)
+        self.timing: dict[str, float] = {"forward": 0.0, "render_loss": 0.0, "n": 0}
+        if mode == "finetune":
+            if not init_ckpt:
+                raise ValueError(
+                    "mode=finetune needs init_ckpt (a RendBEV or supervised checkpoint path)"
+                )
+            self.load_model_weights(init_ckpt)
+
+    def load_model_weights(self, path: str) -> None:
+        state = torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
+        model_state = {k[len("model.") :]: v for k, v in state.items() if k.startswith("model.")}
+        missing, unexpected = self.model.load_state_dict(model_state, strict=False)
+        if missing or unexpected:
+            raise ValueError(
+                f"{path}: checkpoint does not match the model config: missing {missing[:5]}, "
+                f"unexpected {unexpected[:5]}"
+            )
+
+    def forward(self, batch: dict) -> torch.Tensor:
+        return self.model(batch["image"], batch["K"], batch["T_bev_cam"])
+
+    def _losses(self, batch: dict) -> dict[str, torch.Tensor]:
+        t0 = time.perf_counter()
+        bev = self(batch)
+        t1 = time.perf_counter()
+        if self.mode == "rendbev":
+            if "bev_target" in batch:
+                raise RuntimeError(
+                    "mode=rendbev received a batch with BEV labels: no BEV label may reach training"
+                )
+            pred, valid = self.renderer(
+                bev, batch["tgt_depth"], batch["tgt_K"], batch["T_ref_tgt"], batch["T_bev_cam"]
+            )
+            valid = valid & batch["tgt_valid"]
+            target = batch["tgt_semantics"]
+            B, S = pred.shape[:2]
+            pred = pred.flatten(0, 1)
+            target = target.flatten(0, 1)
+            valid = valid.flatten(0, 1)
+        else:
+            pred, target, valid = bev, batch["bev_target"], batch["bev_valid"]
+        out = {name: term(pred, target, valid) for name, term in self.loss_terms.items()}
+        self.timing["forward"] += t1 - t0
+        self.timing["render_loss"] += time.perf_counter() - t1
+        self.timing["n"] += 1
+        return out
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        terms = self._losses(batch)
+        for name, value in terms.items():
+            if not torch.isfinite(value):
+                ids = [f"{m['seq_id']}:{m['frame']}" for m in batch["meta"]]
+                raise FloatingPointError(
+                    f"step {self.global_step}: loss term '{name}' is {value.item()} "
+                    f"for batch {ids[:8]}"
+                )
+            self.log(f"train/{name}", value, prog_bar=False, batch_size=len(batch["meta"]))
+        loss = sum(self.loss_weights.get(n, 1.0) * v for n, v in terms.items())
+        self.log("train/loss", loss, prog_bar=True, batch_size=len(batch["meta"]))
+        return loss
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        self.val_iou.update(self(batch), batch["bev_target"], batch["bev_valid"])
+
+    def on_validation_epoch_end(self) -> None:
+        res = self.val_iou.compute()
+        self.log("val/mIoU", res["miou"], prog_bar=True)
+        for name, v in zip(self.class_names, res["iou"]):
+            self.log(f"val/IoU/{name}", v)
+        self.val_iou.reset()
+
+    def configure_optimizers(self):
+        opt = torch.optim.AdamW(self.parameters(), lr=self.lr, weight_decay=self.weight_decay)
+        sched = torch.optim.lr_scheduler.OneCycleLR(
+            opt, max_lr=self.lr, total_steps=max(2, self.max_steps), pct_start=0.1
+        )
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}

@@ -1,0 +1,71 @@
+"""Depth-based rendering (thesis Eq. 3.14-3.16): one point per target pixel at its z-depth."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from bevlab.geometry import BEVGrid, pixel_grid, unproject_depth
+from bevlab.render.sampling import sample_bev
+
+
+class DepthRenderer(nn.Module):
+    """Render BEV logits into target views using target depth maps.
+
+    Args:
+        grid: the BEV grid of the logits.
+        push: metres to move each point further along its ray before sampling (vertical
+            surfaces unproject onto footprint edges; a small push lands them inside).
+        z_band: optional (low, high) BEV-frame heights of points that are supervised.
+        output: ``logits`` (sample the logits) or ``probs`` (sample sigmoid/softmax).
+    """
+
+    def __init__(
+        self,
+        grid: BEVGrid,
+        push: float = 0.0,
+        z_band: tuple[float, float] | None = None,
+        output: str = "logits",
+        multilabel: bool = True,
+    ):
+        super().__init__()
+        if output not in ("logits", "probs"):
+            raise ValueError(f"renderer.output: expected 'logits' or 'probs', got '{output}'")
+        self.grid, self.push, self.z_band, self.output, self.multilabel = (
+            grid,
+            push,
+            z_band,
+            output,
+            multilabel,
+        )
+
+    def forward(
+        self,
+        bev: torch.Tensor,
+        tgt_depth: torch.Tensor,
+        tgt_K: torch.Tensor,
+        T_ref_tgt: torch.Tensor,
+        T_bev_cam: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """
+        Args:
+            bev: (B, C, Hb, Wb); tgt_depth: (B, S, H, W) z-depth metres (<= 0: none);
+            tgt_K: (B, S, 3, 3); T_ref_tgt: (B, S, 4, 4) target camera -> reference camera;
+            T_bev_cam: (B, 4, 4) reference camera -> BEV.
+        Returns:
+            rendered (B, S, C, H, W) and valid (B, S, H, W).
+        """
+        B, S, H, W = tgt_depth.shape
+        if self.output == "probs":
+            bev = bev.sigmoid() if self.multilabel else bev.softmax(1)
+        px = pixel_grid(H, W, device=bev.device, dtype=bev.dtype).reshape(1, 1, -1, 2)
+        depth = tgt_depth.reshape(B, S, -1)
+        pts = unproject_depth(px.expand(B, S, -1, 2), depth, tgt_K[:, :, None])  # (B, S, N, 3)
+        if self.push:
+            pts = pts + self.push * pts / pts.norm(dim=-1, keepdim=True).clamp(min=1e-6)
+        T = T_bev_cam[:, None] @ T_ref_tgt  # (B, S, 4, 4)
+        pts = pts @ T[..., :3, :3].transpose(-1, -2) + T[..., None, :3, 3]
+        vals, valid = sample_bev(bev, pts.reshape(B, S * H * W, 3), self.grid, self.z_band)
+        valid = valid & (depth.reshape(B, -1) > 0)
+        C = bev.shape[1]
+        return vals.reshape(B, C, S, H, W).transpose(1, 2), valid.reshape(B, S, H, W)

@@ -1,0 +1,248 @@
+"""Building and running jobs from composed Hydra configs (used by src/train.py and src/eval.py)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import lightning as L
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from rich.console import Console
+from rich.table import Table
+
+from bevlab.data.datamodule import SyntheticDataModule
+from bevlab.data.encodings import atomic_write_bytes
+from bevlab.geometry import BEVGrid
+from bevlab.lit.callbacks import StepTimer
+from bevlab.lit.task import BEVTask
+from bevlab.losses import count_multiclass, count_multilabel
+from bevlab.metrics import MaskedIoU
+from bevlab.models.baselines import IPM, DepthUnprojection
+
+
+def bev_grid(cfg: DictConfig) -> BEVGrid:
+    g = cfg.dataset.grid
+    return BEVGrid(x=g.x, y=g.y, resolution=g.resolution, z=g.z)
+
+
+def build_datamodule(cfg: DictConfig, mode: str) -> SyntheticDataModule:
+    if cfg.dataset.kind != "synthetic":
+        raise ValueError(
+            f"dataset '{cfg.dataset.name}': only synthetic datasets are built so far "
+            f"(real adapters are not implemented yet); use dataset=synthetic_nuscenes"
+        )
+    return SyntheticDataModule(
+        world=OmegaConf.to_container(cfg.dataset.world, resolve=True),
+        cache_dir=cfg.paths.cache_dir,
+        root=cfg.dataset.root,
+        mode=mode,
+        targets=OmegaConf.to_container(cfg.ablation.targets, resolve=True),
+        label_fraction=cfg.ablation.label_fraction,
+        batch_size=cfg.data.batch_size,
+        num_workers=cfg.data.num_workers,
+        gen_workers=cfg.data.gen_workers,
+        seed=cfg.seed,
+        max_val_samples=cfg.data.max_val_samples,
+    )
+
+
+def build_task(cfg: DictConfig, mode: str, init_ckpt: str | None = None) -> BEVTask:
+    grid = bev_grid(cfg)
+    C, ml = len(cfg.dataset.class_names), cfg.dataset.multilabel
+    # objects are passed after instantiation: Hydra would turn a dataclass argument into a config
+    model = instantiate(cfg.model, _partial_=True)(grid=grid, num_classes=C)
+    renderer = (
+        instantiate(cfg.renderer, _partial_=True)(grid=grid, multilabel=ml)
+        if mode == "rendbev"
+        else None
+    )
+    terms = {
+        name: instantiate(t.term, _partial_=True)(num_classes=C)
+        for name, t in cfg.loss.terms.items()
+    }
+    weights = {name: float(t.weight) for name, t in cfg.loss.terms.items()}
+    return BEVTask(
+        model,
+        renderer,
+        terms,
+        weights,
+        mode,
+        C,
+        ml,
+        list(cfg.dataset.class_names),
+        lr=cfg.optim.lr,
+        weight_decay=cfg.optim.weight_decay,
+        max_steps=cfg.trainer.max_steps,
+        init_ckpt=init_ckpt,
+    )
+
+
+def estimate_class_weights(
+    task: BEVTask, dm: SyntheticDataModule, run_dir: Path, max_samples: int = 64
+) -> dict:
+    """Count positives/negatives (multilabel) or class frequencies (multiclass) of the
+    training targets once before fit, set them on the loss terms, save them."""
+    ds = dm.train_set
+    idx = torch.linspace(0, len(ds) - 1, min(max_samples, len(ds))).long().tolist()
+    pos = neg = counts = None
+    for i in idx:
+        s = ds[i]
+        t, v = (
+            (s["tgt_semantics"], s["tgt_valid"])
+            if task.mode == "rendbev"
+            else (s["bev_target"][None], s["bev_valid"][None])
+        )
+        if task.multilabel:
+            p, n = count_multilabel(t, v)
+            pos, neg = (p, n) if pos is None else (pos + p, neg + n)
+        else:
+            c = count_multiclass(t, v, task.num_classes)
+            counts = c if counts is None else counts + c
+    out = {}
+    for name, term in task.loss_terms.items():
+        if task.multilabel and hasattr(term, "set_counts"):
+            term.set_counts(pos, neg)
+            out[name] = {"pos_weight": term.pos_weight.tolist()}
+        elif not task.multilabel and getattr(term, "estimate_weights", False):
+            term.set_counts(counts)
+            out[name] = {"class_weights": term.weight.tolist()}
+    atomic_write_bytes(run_dir / "class_weights.json", json.dumps(out, indent=1).encode())
+    return out
+
+
+@torch.no_grad()
+def evaluate(
+    cfg: DictConfig, dm: SyntheticDataModule, task: BEVTask | None, split: str = "val"
+) -> dict[str, dict]:
+    """IoU of the model (if any) and of the two label-free baselines on a split."""
+    grid = bev_grid(cfg)
+    C, ml = len(cfg.dataset.class_names), cfg.dataset.multilabel
+    methods = {
+        "IPM": IPM(grid, C, ml),
+        "depth_unprojection": DepthUnprojection(grid, C, ml, cfg.eval.unproj_coarse),
+    }
+    meters = {k: MaskedIoU(C, ml) for k in methods}
+    if task is not None:
+        task.eval()
+        meters["model"] = MaskedIoU(C, ml)
+    loader = dm.val_dataloader() if split == "val" else dm.test_dataloader()
+    for batch in loader:
+        pv, pv_valid = batch["tgt_semantics"][:, 0], batch["tgt_valid"][:, 0]
+        preds = {
+            "IPM": methods["IPM"](pv, pv_valid, batch["K"], batch["T_bev_cam"]),
+            "depth_unprojection": methods["depth_unprojection"](
+                pv, pv_valid, batch["tgt_depth"][:, 0], batch["K"], batch["T_bev_cam"]
+            ),
+        }
+        if task is not None:
+            preds["model"] = task.model(batch["image"], batch["K"], batch["T_bev_cam"])
+        for k, p in preds.items():
+            meters[k].update(p, batch["bev_target"], batch["bev_valid"])
+    return {k: m.compute() for k, m in meters.items()}
+
+
+def flat_metrics(
+    res: dict, class_names: list[str], object_classes: list[str], prefix: str
+) -> dict[str, float]:
+    iou = res["iou"]
+    obj = [class_names.index(c) for c in object_classes]
+    out = {
+        f"{prefix}/mIoU": float(res["miou"]),
+        f"{prefix}/mIoU_present": float(res["miou_present"]),
+        f"{prefix}/mIoU_objects": float(iou[obj].mean()) if obj else 0.0,
+    }
+    out.update({f"{prefix}/IoU/{c}": float(v) for c, v in zip(class_names, iou)})
+    return out
+
+
+def print_table(
+    results: dict[str, dict], class_names: list[str], object_classes: list[str], title: str
+) -> None:
+    table = Table(title=title)
+    table.add_column("class")
+    for k in results:
+        table.add_column(k, justify="right")
+    for i, c in enumerate(class_names):
+        table.add_row(c, *[f"{float(r['iou'][i]):.3f}" for r in results.values()])
+    obj = [class_names.index(c) for c in object_classes]
+    table.add_row("[bold]mean", *[f"[bold]{float(r['miou']):.3f}" for r in results.values()])
+    table.add_row("objects", *[f"{float(r['iou'][obj].mean()):.3f}" for r in results.values()])
+    Console().print(table)
+
+
+def write_json(path: Path, data: dict) -> None:
+    atomic_write_bytes(path, json.dumps(data, indent=1, sort_keys=True).encode())
+
+
+def train(cfg: DictConfig, run_dir: Path) -> dict:
+    """Fit (resuming from ``checkpoints/last.ckpt`` if present), evaluate on val, write metrics.json."""
+    t_start = time.time()
+    L.seed_everything(cfg.seed, workers=True)
+    torch.set_num_threads(cfg.trainer.get("threads", torch.get_num_threads()))
+    mode = cfg.mode
+    dm = build_datamodule(cfg, mode)
+    dm.prepare_data()
+    dm.setup("fit")
+    init = cfg.get("init_ckpt")
+    task = build_task(cfg, mode, init_ckpt=init)
+    weights = estimate_class_weights(task, dm, run_dir)
+    ckpt_dir = run_dir / "checkpoints"
+    timer = StepTimer()
+    callbacks = [
+        L.pytorch.callbacks.ModelCheckpoint(
+            dirpath=ckpt_dir,
+            save_last=True,
+            save_top_k=0,
+            every_n_train_steps=cfg.trainer.ckpt_every,
+        ),
+        timer,
+    ]
+    logger = instantiate(cfg.logger, save_dir=str(run_dir)) if cfg.logger.get("_target_") else False
+    trainer = L.Trainer(
+        accelerator=cfg.trainer.accelerator,
+        devices=cfg.trainer.devices,
+        precision=cfg.trainer.precision,
+        max_steps=cfg.trainer.max_steps,
+        val_check_interval=None,
+        check_val_every_n_epoch=None,
+        limit_val_batches=0,
+        logger=logger,
+        callbacks=callbacks,
+        enable_progress_bar=cfg.trainer.progress_bar,
+        log_every_n_steps=10,
+        deterministic=cfg.trainer.deterministic,
+        enable_model_summary=False,
+    )
+    last = ckpt_dir / "last.ckpt"
+    trainer.fit(task, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
+    res = evaluate(cfg, dm, task, "val")
+    names, objs = list(cfg.dataset.class_names), list(cfg.dataset.object_classes)
+    metrics = flat_metrics(res.pop("model"), names, objs, "val")
+    for k, r in res.items():
+        metrics.update(flat_metrics(r, names, objs, f"baseline/{k}"))
+    metrics.update(timer.summary(task))
+    metrics.update(
+        {
+            "step": int(trainer.global_step),
+            "epoch": int(trainer.current_epoch),
+            "wall_time_s": round(time.time() - t_start, 1),
+            "class_weights": weights,
+        }
+    )
+    write_json(run_dir / "metrics.json", metrics)
+    print_table(
+        {
+            "RendBEV" if mode == "rendbev" else mode: {
+                "iou": torch.tensor([metrics[f"val/IoU/{c}"] for c in names]),
+                "miou": torch.tensor(metrics["val/mIoU"]),
+            },
+            **res,
+        },
+        names,
+        objs,
+        f"val IoU ({cfg.dataset.name}, {mode}, step {trainer.global_step})",
+    )
+    return metrics
