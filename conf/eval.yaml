@@ -7,8 +7,8 @@ defaults:
   - dataset: synthetic_nuscenes
   - model: simple_bev
   - ablation: default
-  - profile: quick
   - _self_
+  - profile: quick        # after _self_: a profile overrides sizes set above
 
 task_name: eval
 experiment: eval

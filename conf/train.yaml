@@ -9,8 +9,8 @@ defaults:
   - renderer: depth
   - loss: ${dataset}            # loss/<dataset>.yaml picks the thesis loss of that dataset
   - ablation: default
-  - profile: quick
   - _self_
+  - profile: quick        # after _self_: a profile overrides sizes set above
 
 task_name: train
 experiment: rendbev

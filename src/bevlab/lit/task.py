@@ -8,6 +8,7 @@ weighted terms; validation accumulates masked IoU over the whole split.
 
 from __future__ import annotations
 
+import math
 import time
 
 import lightning as L
@@ -117,8 +118,18 @@ class BEVTask(L.LightningModule):
         self.val_iou.reset()
 
     def configure_optimizers(self):
+        """AdamW with a one-cycle schedule (10 % linear warm-up, cosine decay to 0 at max_steps).
+
+        A LambdaLR keeps no step count of its own in its state, so a run resumed with a
+        longer ``max_steps`` continues on the longer schedule."""
         opt = torch.optim.AdamW(self.parameters(), lr=self.lr, weight_decay=self.weight_decay)
-        sched = torch.optim.lr_scheduler.OneCycleLR(
-            opt, max_lr=self.lr, total_steps=max(2, self.max_steps), pct_start=0.1
-        )
+        total = max(2, self.max_steps)
+        warm = max(1, int(0.1 * total))
+
+        def one_cycle(step: int) -> float:
+            if step < warm:
+                return 0.04 + 0.96 * step / warm
+            return 0.5 * (1 + math.cos(math.pi * min(1.0, (step - warm) / max(1, total - warm))))
+
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, one_cycle)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}

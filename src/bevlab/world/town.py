@@ -67,7 +67,7 @@ class Road:
 
 @dataclass
 class Agents:
-    """Objects that move along roads: per agent (Na,) tensors; sizes (Na, 3) = (l, w, h)."""
+    """Objects that move along roads: per agent (Na,) tensors; sizes (Na, 3) = (ln, w, h)."""
 
     road: torch.Tensor
     s0: torch.Tensor
@@ -478,9 +478,9 @@ class _TownBuilder:
         }
 
     # ---------------------------------------------------------------- placement helpers
-    def _footprint_points(self, cx, cy, yaw, l, w) -> torch.Tensor:
+    def _footprint_points(self, cx, cy, yaw, ln, w) -> torch.Tensor:
         u = torch.tensor([-0.5, 0.0, 0.5])
-        uu, vv = torch.meshgrid(u * l, u * w, indexing="ij")
+        uu, vv = torch.meshgrid(u * ln, u * w, indexing="ij")
         c, s = math.cos(yaw), math.sin(yaw)
         x = cx + uu * c - vv * s
         y = cy + uu * s + vv * c
@@ -498,8 +498,8 @@ class _TownBuilder:
             return False
         return not self.occupied.flatten()[idx].any()
 
-    def _occupy(self, cx, cy, yaw, l, w) -> None:
-        r = 0.5 * math.hypot(l, w) + self.res
+    def _occupy(self, cx, cy, yaw, ln, w) -> None:
+        r = 0.5 * math.hypot(ln, w) + self.res
         H, W = self.shape
         c0 = max(0, int((cx - r - self.x0) / self.res))
         c1 = min(W, int((cx + r - self.x0) / self.res) + 1)
@@ -511,18 +511,18 @@ class _TownBuilder:
         c, s = math.cos(yaw), math.sin(yaw)
         a = xy[..., 0] * c + xy[..., 1] * s
         b = -xy[..., 0] * s + xy[..., 1] * c
-        self.occupied[r0:r1, c0:c1] |= (a.abs() <= l / 2 + 0.3) & (b.abs() <= w / 2 + 0.3)
+        self.occupied[r0:r1, c0:c1] |= (a.abs() <= ln / 2 + 0.3) & (b.abs() <= w / 2 + 0.3)
 
-    def _add_box(self, material: str, cx, cy, yaw, l, w, h, sink: float = 0.0) -> None:
-        pts = self._footprint_points(cx, cy, yaw, l, w)
+    def _add_box(self, material: str, cx, cy, yaw, ln, w, h, sink: float = 0.0) -> None:
+        pts = self._footprint_points(cx, cy, yaw, ln, w)
         z0 = float(self.town.ground_height(pts).min()) - sink
-        self.boxes.append([cx, cy, z0, yaw, l, w, h + sink])
+        self.boxes.append([cx, cy, z0, yaw, ln, w, h + sink])
         self.box_mat.append(M[material])
 
     def _size(self, cls: str) -> tuple[float, float, float]:
-        (l, w, h), spread = OBJECT_SIZES[cls]
+        (ln, w, h), spread = OBJECT_SIZES[cls]
         f = 1.0 + max(-2.0, min(2.0, self.n())) * spread
-        return l * f, w * (1 + (f - 1) * 0.5), h * (1 + (f - 1) * 0.5)
+        return ln * f, w * (1 + (f - 1) * 0.5), h * (1 + (f - 1) * 0.5)
 
     # ---------------------------------------------------------------- static structures
     def _buildings_and_walls(self) -> None:
@@ -617,7 +617,7 @@ class _TownBuilder:
 
     def _parked_vehicles(self) -> None:
         dens = self.cfg.objects.parked_density
-        for k, road in enumerate(self.roads):
+        for road in self.roads:
             if road.parking == 0:
                 continue
             for side in (-1.0, 1.0):
@@ -629,16 +629,16 @@ class _TownBuilder:
                                 ["car", "truck", "trailer", "bus", "motorcycle", "bicycle"],
                                 [0.78, 0.06, 0.05, 0.02, 0.05, 0.04],
                             )
-                            l, w, h = self._size(cls)
+                            ln, w, h = self._size(cls)
                             lat = side * (road.half_width - road.parking / 2)
-                            p, hd = road.at(torch.tensor(s + l / 2), torch.tensor(lat))
+                            p, hd = road.at(torch.tensor(s + ln / 2), torch.tensor(lat))
                             near_junction = self.town.material_at(p) == M[
                                 "crossing"
                             ] or self._near_junction(p)
                             if not near_junction:
                                 yaw = float(hd) + (0.0 if side < 0 else math.pi)
-                                self._add_box(cls, float(p[0]), float(p[1]), yaw, l, w, h)
-                            s += l + self.u(0.8, 2.5)
+                                self._add_box(cls, float(p[0]), float(p[1]), yaw, ln, w, h)
+                            s += ln + self.u(0.8, 2.5)
                     s += self.u(10, 40)
         for s0, length, side, lat0, depth in self.carpark_areas:
             main = self.roads[0]
@@ -646,14 +646,14 @@ class _TownBuilder:
                 s = s0 + 1.5
                 while s < s0 + length - 1.5:
                     if self.chance(0.65):
-                        l, w, h = self._size(self.choice(["car", "truck"], [0.93, 0.07]))
+                        ln, w, h = self._size(self.choice(["car", "truck"], [0.93, 0.07]))
                         p, hd = main.at(torch.tensor(s), torch.tensor(side * row))
                         self._add_box(
-                            "car" if l < 6 else "truck",
+                            "car" if ln < 6 else "truck",
                             float(p[0]),
                             float(p[1]),
                             float(hd) + math.pi / 2 + self.n(0.05),
-                            l,
+                            ln,
                             w,
                             h,
                         )
@@ -673,20 +673,20 @@ class _TownBuilder:
             lat = side * (road.half_width - 0.6)
             for i in range(int(self.u(4, 9))):
                 p, _ = road.at(torch.tensor(s + i * 2.5), torch.tensor(lat))
-                l, w, h = self._size("traffic_cone")
-                self._add_box("traffic_cone", float(p[0]), float(p[1]), 0.0, l, w, h)
+                ln, w, h = self._size("traffic_cone")
+                self._add_box("traffic_cone", float(p[0]), float(p[1]), 0.0, ln, w, h)
             if self.chance(0.8):
-                l, w, h = self._size("construction_vehicle")
+                ln, w, h = self._size("construction_vehicle")
                 p, hd = road.at(
                     torch.tensor(s + 8.0), torch.tensor(side * (road.half_width - w / 2 - 0.9))
                 )
-                self._add_box("construction_vehicle", float(p[0]), float(p[1]), float(hd), l, w, h)
+                self._add_box("construction_vehicle", float(p[0]), float(p[1]), float(hd), ln, w, h)
             for i in range(int(self.u(2, 5))):
                 p, hd = road.at(
                     torch.tensor(s + i * 2.6), torch.tensor(side * (road.half_width + 0.3))
                 )
-                l, w, h = self._size("barrier")
-                self._add_box("barrier", float(p[0]), float(p[1]), float(hd), l, w, h)
+                ln, w, h = self._size("barrier")
+                self._add_box("barrier", float(p[0]), float(p[1]), float(hd), ln, w, h)
 
     # ---------------------------------------------------------------- moving agents
     def _agents(self) -> Agents:
@@ -711,15 +711,15 @@ class _TownBuilder:
                             ],
                             [0.74, 0.08, 0.06, 0.05, 0.04, 0.03],
                         )
-                        l, w, h = self._size(cls)
+                        ln, w, h = self._size(cls)
                         v = speed if cls != "bicycle" else direction * min(abs(speed), 5.0)
-                        rows.append((k, s, lat, v, (l, w, h), cls))
+                        rows.append((k, s, lat, v, (ln, w, h), cls))
                         if cls == "truck" and self.chance(0.4):
                             lt, wt, ht = self._size("trailer")
                             rows.append(
                                 (
                                     k,
-                                    s - direction * (l / 2 + lt / 2 + 0.6),
+                                    s - direction * (ln / 2 + lt / 2 + 0.6),
                                     lat,
                                     v,
                                     (lt, wt, ht),
@@ -727,7 +727,7 @@ class _TownBuilder:
                                 )
                             )
                             s += lt
-                        s += l + self.u(12, 70) / dens_v
+                        s += ln + self.u(12, 70) / dens_v
             for side in (-1.0, 1.0):
                 s = self.u(0, 10)
                 while s < road.length:

@@ -1,0 +1,85 @@
+"""End-to-end: compose configs with Hydra's compose API and run a few steps on `smoke`."""
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from bevlab.config import register_resolvers
+from bevlab.run import build_datamodule, train
+
+CONF = str(Path(__file__).resolve().parents[2] / "conf")
+register_resolvers()
+
+
+def _cfg(tmp_path, overrides=()):
+    with initialize_config_dir(version_base="1.3", config_dir=CONF):
+        return compose("train", overrides=["profile=smoke", f"paths.output_dir={tmp_path}/out",
+                                           f"paths.cache_dir={tmp_path.parent}/cache", *overrides])
+
+
+@pytest.fixture(scope="module")
+def shared(tmp_path_factory):
+    return tmp_path_factory.mktemp("smoke")
+
+
+def test_rendbev_never_reads_bev_labels(shared, monkeypatch):
+    from bevlab.data import synthetic
+
+    cfg = _cfg(shared / "a")
+    dm = build_datamodule(cfg, "rendbev")
+    dm.prepare_data()
+    dm.setup("fit")
+    reads = []
+    orig = synthetic.read_png
+
+    def spy(path):
+        reads.append(str(path))
+        return orig(path)
+
+    monkeypatch.setattr(synthetic, "read_png", spy)
+    for batch in dm.train_dataloader():
+        assert "bev_target" not in batch and "bev_valid" not in batch
+    assert reads and not any("/bev/" in r for r in reads)
+
+
+def test_train_smoke_writes_metrics_and_resumes(shared):
+    run = shared / "b"
+    run.mkdir()
+    cfg = _cfg(shared / "b")
+    m = train(cfg, run)
+    assert m["step"] == 4 and 0.0 <= m["val/mIoU"] <= 1.0
+    saved = json.loads((run / "metrics.json").read_text())
+    assert saved["val/mIoU"] == m["val/mIoU"] and "baseline/IPM/mIoU" in saved
+    assert (run / "checkpoints" / "last.ckpt").is_file()
+    # rerun with more steps: resumes from the checkpoint's step, not from 0
+    cfg2 = _cfg(shared / "b", ["trainer.max_steps=6"])
+    ck = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)
+    assert ck["global_step"] == 4
+    m2 = train(cfg2, run)
+    assert m2["step"] == 6
+
+
+@pytest.mark.parametrize("overrides", [
+    ["dataset=synthetic_kitti360"], ["dataset=synthetic_vssim"], ["mode=supervised"],
+    ["renderer=volumetric_step", "renderer.samples=4"], ["model.lifting_frame=camera"],
+])
+def test_configs_run_on_smoke(shared, overrides):
+    run = shared / ("c_" + "_".join(o.replace("=", "-").replace(".", "-") for o in overrides))
+    run.mkdir()
+    m = train(_cfg(run, overrides), run)
+    assert m["step"] == 4
+
+
+def test_finetune_needs_and_loads_checkpoint(shared):
+    run = shared / "d"
+    run.mkdir()
+    train(_cfg(run), run)
+    ft = shared / "e"
+    ft.mkdir()
+    m = train(_cfg(ft, ["mode=finetune", f"init_ckpt={run}/checkpoints/last.ckpt", "ablation.label_fraction=0.5"]), ft)
+    assert m["step"] == 4
+    with pytest.raises(ValueError, match="init_ckpt"):
+        train(_cfg(shared / "f", ["mode=finetune"]), shared)

@@ -1,0 +1,80 @@
+import torch
+
+from bevlab.geometry import BEVGrid, CameraMount, intrinsics_from_hfov
+from bevlab.render import DepthRenderer, StepDensity, VolumetricRenderer
+
+GRID = BEVGrid(x=(1.0, 33.0), y=(16.0, -16.0), resolution=0.5)
+
+
+def _scene(B=2, S=2, H=12, W=16):
+    K = intrinsics_from_hfov(70.0, W, H).expand(B, S, 3, 3)
+    T_bev_cam = CameraMount(height=1.5, pitch=-3.0).T_bev_cam().expand(B, 4, 4)
+    T_ref_tgt = torch.eye(4).expand(B, S, 4, 4).clone()
+    T_ref_tgt[:, 1, 2, 3] = 2.0  # the second target is 2 m ahead of the reference
+    depth = torch.rand(B, S, H, W) * 15 + 3
+    return K, T_bev_cam, T_ref_tgt, depth
+
+
+def _analytic_bev(B=2):
+    """class 0 left of y = 0, class 1 right of it (logits +-5)."""
+    cells = GRID.cell_centres()
+    left = (cells[..., 1] > 0).float()
+    return torch.stack([left, 1 - left])[None].expand(B, 2, *GRID.shape) * 10 - 5
+
+
+def test_analytic_bev_renders_expected_pv():
+    K, T_bev_cam, T_ref_tgt, depth = _scene()
+    out, valid = DepthRenderer(GRID)(_analytic_bev(), depth, K, T_ref_tgt, T_bev_cam)
+    assert out.shape == (2, 2, 2, 12, 16) and valid.shape == (2, 2, 12, 16)
+    # level-ish camera: pixels left of the principal point see y > 0 (class 0)
+    cols = torch.arange(16)
+    left_px = (cols < 7)[None, None, None].expand_as(valid)
+    right_px = (cols > 8)[None, None, None].expand_as(valid)
+    assert (out[:, :, 0][left_px & valid] > 0).float().mean() > 0.95
+    assert (out[:, :, 1][right_px & valid] > 0).float().mean() > 0.95
+
+
+def test_points_outside_extent_are_masked():
+    K, T_bev_cam, T_ref_tgt, depth = _scene()
+    depth[:, :, :, :4] = 200.0   # far beyond the grid
+    depth[:, :, 0, 4:] = 0.0      # no depth
+    _, valid = DepthRenderer(GRID)(_analytic_bev(), depth, K, T_ref_tgt, T_bev_cam)
+    assert not valid[..., :4].any() and not valid[:, :, 0].any() and valid.any()
+
+
+def test_gradients_reach_bev():
+    K, T_bev_cam, T_ref_tgt, depth = _scene()
+    bev = _analytic_bev().clone().requires_grad_()
+    out, valid = DepthRenderer(GRID)(bev, depth, K, T_ref_tgt, T_bev_cam)
+    (out * valid[:, :, None]).sum().backward()
+    assert bev.grad.abs().sum() > 0
+
+
+def test_depth_renderer_gradcheck():
+    g = BEVGrid(x=(1.0, 9.0), y=(4.0, -4.0), resolution=1.0)
+    K = intrinsics_from_hfov(70.0, 6, 4, dtype=torch.float64).expand(1, 1, 3, 3)
+    T_bev_cam = CameraMount(height=1.5).T_bev_cam(torch.float64)[None]
+    T = torch.eye(4, dtype=torch.float64).expand(1, 1, 4, 4)
+    depth = torch.rand(1, 1, 4, 6, dtype=torch.float64) * 4 + 2
+    bev = torch.randn(1, 2, *g.shape, dtype=torch.float64, requires_grad=True)
+    r = DepthRenderer(g)
+    assert torch.autograd.gradcheck(lambda b: r(b, depth, K, T, T_bev_cam)[0], (bev,))
+
+
+def test_volumetric_with_step_density_equals_depth_rendering():
+    K, T_bev_cam, T_ref_tgt, depth = _scene()
+    bev = torch.randn(2, 3, *GRID.shape)
+    bev = torch.nn.functional.avg_pool2d(bev, 9, 1, 4)  # smooth so sample placement matters little
+    d_out, d_valid = DepthRenderer(GRID)(bev, depth, K, T_ref_tgt, T_bev_cam)
+    near, far, m = 2.0, 20.0, 1024
+    vol = VolumetricRenderer(GRID, StepDensity(), samples=m, near=near, far=far, chunk=64).eval()
+    v_out, v_valid = vol(bev, depth, K, T_ref_tgt, T_bev_cam)
+    both = d_valid & v_valid
+    assert both.float().mean() > 0.9
+    err = (d_out - v_out).abs().permute(0, 1, 3, 4, 2)[both]
+    # the composited value is the BEV at the first sample behind the surface, at most one
+    # disparity bin further: tolerance = max BEV slope (per metre) x the largest bin length
+    bin_m = depth.max() ** 2 * (1 / near - 1 / far) / m * 1.1
+    slope = max((bev[..., 1:, :] - bev[..., :-1, :]).abs().max(), (bev[..., 1:] - bev[..., :-1]).abs().max())
+    slope = slope / GRID.resolution
+    assert err.max() <= slope * bin_m + 1e-4, (err.max(), slope * bin_m)
