@@ -1,7 +1,7 @@
 accelerator: cpu
 devices: 1
 precision: 32-true
-max_steps: 600
+max_steps: 500
 ckpt_every: 100
 progress_bar: true
 deterministic: true

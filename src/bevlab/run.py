@@ -246,3 +246,41 @@ def train(cfg: DictConfig, run_dir: Path) -> dict:
         f"val IoU ({cfg.dataset.name}, {mode}, step {trainer.global_step})",
     )
     return metrics
+
+
+def evaluate_job(cfg: DictConfig, run_dir: Path) -> dict:
+    """src/eval.py: a checkpoint (``ckpt_path``) or a baseline (``model=ipm``) on a split."""
+    dm = build_datamodule(cfg, "supervised")
+    dm.prepare_data()
+    dm.setup("validate")
+    task = None
+    if cfg.model.get("baseline") is None:
+        if not cfg.get("ckpt_path"):
+            raise ValueError(
+                "eval: give ckpt_path=<checkpoint> or a baseline (model=ipm | model=depth_unprojection)"
+            )
+        grid = bev_grid(cfg)
+        model = instantiate(cfg.model, _partial_=True)(
+            grid=grid, num_classes=len(cfg.dataset.class_names)
+        )
+        task = BEVTask(
+            model,
+            None,
+            {},
+            {},
+            "supervised",
+            len(cfg.dataset.class_names),
+            cfg.dataset.multilabel,
+            list(cfg.dataset.class_names),
+        )
+        task.load_model_weights(cfg.ckpt_path)
+    res = evaluate(cfg, dm, task, cfg.split)
+    names, objs = list(cfg.dataset.class_names), list(cfg.dataset.object_classes)
+    if task is None:
+        res = {cfg.model.baseline: res[cfg.model.baseline]}
+    metrics = {}
+    for k, r in res.items():
+        metrics.update(flat_metrics(r, names, objs, cfg.split if k == "model" else f"baseline/{k}"))
+    write_json(run_dir / "metrics.json", metrics)
+    print_table(res, names, objs, f"{cfg.split} IoU ({cfg.dataset.name})")
+    return metrics

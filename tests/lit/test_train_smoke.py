@@ -16,8 +16,15 @@ register_resolvers()
 
 def _cfg(tmp_path, overrides=()):
     with initialize_config_dir(version_base="1.3", config_dir=CONF):
-        return compose("train", overrides=["profile=smoke", f"paths.output_dir={tmp_path}/out",
-                                           f"paths.cache_dir={tmp_path.parent}/cache", *overrides])
+        return compose(
+            "train",
+            overrides=[
+                "profile=smoke",
+                f"paths.output_dir={tmp_path}/out",
+                f"paths.cache_dir={tmp_path.parent}/cache",
+                *overrides,
+            ],
+        )
 
 
 @pytest.fixture(scope="module")
@@ -62,10 +69,16 @@ def test_train_smoke_writes_metrics_and_resumes(shared):
     assert m2["step"] == 6
 
 
-@pytest.mark.parametrize("overrides", [
-    ["dataset=synthetic_kitti360"], ["dataset=synthetic_vssim"], ["mode=supervised"],
-    ["renderer=volumetric_step", "renderer.samples=4"], ["model.lifting_frame=camera"],
-])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["dataset=synthetic_kitti360"],
+        ["dataset=synthetic_vssim"],
+        ["mode=supervised"],
+        ["renderer=volumetric_step", "renderer.samples=4"],
+        ["model.lifting_frame=camera"],
+    ],
+)
 def test_configs_run_on_smoke(shared, overrides):
     run = shared / ("c_" + "_".join(o.replace("=", "-").replace(".", "-") for o in overrides))
     run.mkdir()
@@ -79,7 +92,17 @@ def test_finetune_needs_and_loads_checkpoint(shared):
     train(_cfg(run), run)
     ft = shared / "e"
     ft.mkdir()
-    m = train(_cfg(ft, ["mode=finetune", f"init_ckpt={run}/checkpoints/last.ckpt", "ablation.label_fraction=0.5"]), ft)
+    m = train(
+        _cfg(
+            ft,
+            [
+                "mode=finetune",
+                f"init_ckpt={run}/checkpoints/last.ckpt",
+                "ablation.label_fraction=0.5",
+            ],
+        ),
+        ft,
+    )
     assert m["step"] == 4
     with pytest.raises(ValueError, match="init_ckpt"):
         train(_cfg(shared / "f", ["mode=finetune"]), shared)

@@ -36,8 +36,8 @@ def test_analytic_bev_renders_expected_pv():
 
 def test_points_outside_extent_are_masked():
     K, T_bev_cam, T_ref_tgt, depth = _scene()
-    depth[:, :, :, :4] = 200.0   # far beyond the grid
-    depth[:, :, 0, 4:] = 0.0      # no depth
+    depth[:, :, :, :4] = 200.0  # far beyond the grid
+    depth[:, :, 0, 4:] = 0.0  # no depth
     _, valid = DepthRenderer(GRID)(_analytic_bev(), depth, K, T_ref_tgt, T_bev_cam)
     assert not valid[..., :4].any() and not valid[:, :, 0].any() and valid.any()
 
@@ -75,6 +75,8 @@ def test_volumetric_with_step_density_equals_depth_rendering():
     # the composited value is the BEV at the first sample behind the surface, at most one
     # disparity bin further: tolerance = max BEV slope (per metre) x the largest bin length
     bin_m = depth.max() ** 2 * (1 / near - 1 / far) / m * 1.1
-    slope = max((bev[..., 1:, :] - bev[..., :-1, :]).abs().max(), (bev[..., 1:] - bev[..., :-1]).abs().max())
+    slope = max(
+        (bev[..., 1:, :] - bev[..., :-1, :]).abs().max(), (bev[..., 1:] - bev[..., :-1]).abs().max()
+    )
     slope = slope / GRID.resolution
     assert err.max() <= slope * bin_m + 1e-4, (err.max(), slope * bin_m)

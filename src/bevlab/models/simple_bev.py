@@ -79,10 +79,14 @@ class ResBlock(nn.Module):
 class BEVDecoder(nn.Module):
     """ResNet-18-style BEV encoder-decoder with skips (Simple-BEV's decoder, smaller)."""
 
-    def __init__(self, cin: int, width: int = 64):
+    def __init__(self, cin: int, width: int = 64, compress_kernel: int = 3):
         super().__init__()
+        # BEV compression of the (C * Z)-channel lifted volume (Simple-BEV: 3x3)
+        k = compress_kernel
         self.stem = nn.Sequential(
-            nn.Conv2d(cin, width, 3, padding=1, bias=False), nn.BatchNorm2d(width), nn.ReLU(True)
+            nn.Conv2d(cin, width, k, padding=k // 2, bias=False),
+            nn.BatchNorm2d(width),
+            nn.ReLU(True),
         )
         self.l1 = ResBlock(width, width)
         self.l2 = ResBlock(width, 2 * width, 2)
@@ -120,12 +124,13 @@ class SimpleBEV(nn.Module):
         z_bins: int = 8,
         lifting_frame: str = "gravity",
         bev_width: int = 64,
+        compress_kernel: int = 3,
         weights: str | None = None,
     ):
         super().__init__()
         self.encoder = Encoder(backbone, pretrained, out_channels=feat_channels, weights=weights)
         self.lifting = VoxelLifting(grid, z_bins, lifting_frame)
-        self.decoder = BEVDecoder(feat_channels * z_bins, bev_width)
+        self.decoder = BEVDecoder(feat_channels * z_bins, bev_width, compress_kernel)
         self.head = nn.Conv2d(bev_width, num_classes, 1)
 
     def forward(

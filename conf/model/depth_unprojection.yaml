@@ -1,0 +1,2 @@
+# Depth unprojection of the PV pseudolabels with the predicted depth (no learning).
+baseline: depth_unprojection

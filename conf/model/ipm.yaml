@@ -1,0 +1,2 @@
+# Inverse perspective mapping of the PV pseudolabels (no learning, no checkpoint).
+baseline: IPM
