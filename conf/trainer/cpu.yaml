@@ -6,3 +6,4 @@ ckpt_every: 100
 progress_bar: true
 deterministic: true
 threads: 2
+vis_every: 100

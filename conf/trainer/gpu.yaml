@@ -6,3 +6,4 @@ ckpt_every: 1000
 progress_bar: true
 deterministic: warn      # grid_sample's CUDA backward has no deterministic kernel
 threads: 8
+vis_every: 1000

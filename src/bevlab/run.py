@@ -13,6 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.table import Table
 
+from bevlab.config import overrides_hash
 from bevlab.data.datamodule import SyntheticDataModule
 from bevlab.data.encodings import atomic_write_bytes
 from bevlab.geometry import BEVGrid
@@ -178,6 +179,69 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def train(cfg: DictConfig, run_dir: Path) -> dict:
+    """One training job, or a recipe of ``stages`` (e.g. RendBEV pretraining, then fine-tuning)."""
+    if not cfg.get("stages"):
+        return train_stage(cfg, run_dir)
+    build_datamodule(cfg, "rendbev")  # fails early on an unavailable dataset
+    ckpt = cfg.get("pretrained_ckpt")
+    metrics: dict = {}
+    for name, overrides in cfg.stages.items():
+        stage = stage_config(cfg, overrides)
+        if stage.mode == "rendbev":
+            if ckpt:
+                continue  # pretraining given by path
+            stage_dir = pretrain_dir(stage)
+            if not (stage_dir / "metrics.json").is_file():
+                stage_dir.mkdir(parents=True, exist_ok=True)
+                OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
+                train_stage(stage, stage_dir)
+            ckpt = str(stage_dir / "checkpoints" / "last.ckpt")
+            metrics.update(
+                {
+                    f"{name}/{k}": v
+                    for k, v in json.loads((stage_dir / "metrics.json").read_text()).items()
+                    if k.startswith("val/")
+                }
+            )
+        else:
+            if stage.mode == "finetune":
+                OmegaConf.update(stage, "init_ckpt", ckpt, force_add=True)
+            stage_dir = run_dir / name
+            stage_dir.mkdir(parents=True, exist_ok=True)
+            OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
+            final = train_stage(stage, stage_dir)
+            metrics.update({f"{name}/{k}": v for k, v in final.items() if k.startswith("val/")})
+            metrics.update(
+                {k: v for k, v in final.items() if k.startswith("val/") or k in ("step", "epoch")}
+            )
+    write_json(run_dir / "metrics.json", metrics)
+    return metrics
+
+
+def stage_config(cfg: DictConfig, overrides) -> DictConfig:
+    """A copy of ``cfg`` without ``stages``, with a stage's dotted-key overrides applied."""
+    stage = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    stage.pop("stages")
+    for key, value in overrides.items():
+        OmegaConf.update(stage, key, value, force_add=True)
+    return stage
+
+
+def pretrain_dir(stage: DictConfig) -> Path:
+    """Stable directory of a RendBEV pretraining, keyed by everything that changes it, so
+    that every fine-tuning recipe on the same data and model reuses one pretraining."""
+    keys = {
+        k: OmegaConf.to_container(stage[k], resolve=True)
+        for k in ("dataset", "model", "renderer", "loss", "optim")
+    }
+    keys["seed"] = stage.seed
+    keys["targets"] = OmegaConf.to_container(stage.ablation.targets, resolve=True)
+    keys["steps"] = stage.trainer.max_steps
+    h = overrides_hash(json.dumps(keys, sort_keys=True))
+    return Path(stage.paths.output_dir) / "train" / "pretrain" / f"{stage.dataset.name}-{h}"
+
+
+def train_stage(cfg: DictConfig, run_dir: Path) -> dict:
     """Fit (resuming from ``checkpoints/last.ckpt`` if present), evaluate on val, write metrics.json."""
     t_start = time.time()
     L.seed_everything(cfg.seed, workers=True)

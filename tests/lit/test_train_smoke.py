@@ -106,3 +106,49 @@ def test_finetune_needs_and_loads_checkpoint(shared):
     assert m["step"] == 4
     with pytest.raises(ValueError, match="init_ckpt"):
         train(_cfg(shared / "f", ["mode=finetune"]), shared)
+
+
+EXPERIMENTS = sorted(p.stem for p in (Path(CONF) / "experiment").glob("*.yaml"))
+
+
+def _synthetic_twin(name):
+    with initialize_config_dir(version_base="1.3", config_dir=CONF):
+        real = compose("train", overrides=[f"+experiment={name}"]).dataset.kind
+    return f"dataset=synthetic_{real}"
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_every_experiment_composes(name):
+    with initialize_config_dir(version_base="1.3", config_dir=CONF):
+        cfg = compose("train", overrides=[f"+experiment={name}", "profile=smoke"])
+    assert cfg.experiment == name and cfg.dataset.kind in ("nuscenes", "kitti360", "vssim")
+
+
+def test_real_dataset_missing_says_what_to_do(tmp_path):
+    with pytest.raises(ValueError, match="dataset=synthetic_nuscenes"):
+        train(_cfg(tmp_path, ["+experiment=nuscenes_5pct"]), tmp_path)
+
+
+def test_two_stage_recipe_reuses_pretraining(shared):
+    run = shared / "g"
+    run.mkdir()
+    m = train(_cfg(run, ["+experiment=nuscenes_5pct", "dataset=synthetic_nuscenes"]), run)
+    assert "pretrain/val/mIoU" in m and "finetune/val/mIoU" in m
+    pre = next((run / "out" / "train" / "pretrain").iterdir())
+    stamp = (pre / "metrics.json").stat().st_mtime_ns
+    run2 = shared / "h"
+    run2.mkdir()
+    cfg2 = _cfg(run, ["+experiment=nuscenes_10pct", "dataset=synthetic_nuscenes"])
+    train(cfg2, run2)
+    assert (
+        pre / "metrics.json"
+    ).stat().st_mtime_ns == stamp  # the 10 % recipe reused the pretraining
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_every_experiment_runs_on_smoke(shared, name):
+    run = shared / f"x_{name}"
+    run.mkdir()
+    m = train(_cfg(run, [f"+experiment={name}", _synthetic_twin(name)]), run)
+    assert m["step"] == 4

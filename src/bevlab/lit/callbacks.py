@@ -1,10 +1,17 @@
-"""Callbacks for what is not the loss: step timing and a checkpoint of the last good state."""
+"""Callbacks for what is not the loss: step timing and visualisation."""
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import lightning as L
+import numpy as np
+import torch
+from lightning.pytorch.loggers import WandbLogger
+
+from bevlab.data.encodings import write_png
+from bevlab.world.preview import colour_ids
 
 
 class StepTimer(L.Callback):
@@ -49,3 +56,60 @@ class StepTimer(L.Callback):
             "time/render_loss": rl,
             "time/backward_optimizer": max(0.0, step - fwd - rl),
         }
+
+
+class Visualiser(L.Callback):
+    """Every ``every_n_steps`` training steps, an image of the first sample: RGB, the BEV
+    prediction, and (RendBEV) the rendered first target view next to its PV target.
+    Written to ``<run_dir>/vis/step_XXXXXX.png`` and, with a WandbLogger, logged there."""
+
+    def __init__(self, run_dir: str, every_n_steps: int = 100):
+        super().__init__()
+        self.dir = Path(run_dir) / "vis"
+        self.every = every_n_steps
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        step = trainer.global_step
+        if self.every <= 0 or step % self.every:
+            return
+        with torch.no_grad():
+            bev = pl_module(batch)[:1]
+            panels = [batch["image"][0].permute(1, 2, 0).mul(255).byte().numpy()]
+            panels.append(self._classes(bev[0], pl_module.multilabel)[::-1])
+            if pl_module.renderer is not None and "tgt_depth" in batch:
+                pv, valid = pl_module.renderer(
+                    bev,
+                    batch["tgt_depth"][:1],
+                    batch["tgt_K"][:1],
+                    batch["T_ref_tgt"][:1],
+                    batch["T_bev_cam"][:1],
+                )
+                tgt = batch["tgt_semantics"][0, 0]
+                mask = (valid[0, 0] & batch["tgt_valid"][0, 0]).numpy()[..., None]
+                panels.append(self._classes(pv[0, 0], pl_module.multilabel) * mask)
+                panels.append(self._classes(tgt, pl_module.multilabel, is_target=True) * mask)
+        h = max(p.shape[0] for p in panels)
+        row = np.concatenate(
+            [np.pad(p, ((0, h - p.shape[0]), (0, 2), (0, 0))) for p in panels], 1
+        ).astype(np.uint8)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        write_png(self.dir / f"step_{step:06d}.png", row)
+        if isinstance(trainer.logger, WandbLogger):
+            trainer.logger.log_image("vis/train", [row], step=step)
+
+    @staticmethod
+    def _classes(x: torch.Tensor, multilabel: bool, is_target: bool = False) -> np.ndarray:
+        """(C, H, W) scores or targets -> (H, W, 3) colour image of the shown class."""
+        if is_target and not multilabel:
+            ids = x.long()
+        elif multilabel:
+            on = x.bool() if is_target else x > 0
+            ids = torch.where(
+                on.any(0),
+                (on.long() * torch.arange(1, on.shape[0] + 1)[:, None, None]).max(0).values - 1,
+                torch.full(on.shape[1:], 255),
+            )
+        else:
+            ids = x.argmax(0)
+        C = x.shape[0] if x.dim() == 3 else 32
+        return colour_ids(ids.numpy(), C)

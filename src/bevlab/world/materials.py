@@ -32,18 +32,7 @@ M = {name: i for i, name in enumerate(MATERIALS)}
 
 GROUND = ("road", "crossing", "sidewalk", "carpark", "terrain")
 STRUCTURES = ("building", "wall", "fence", "vegetation")
-OBJECTS = (
-    "car",
-    "truck",
-    "bus",
-    "trailer",
-    "construction_vehicle",
-    "pedestrian",
-    "motorcycle",
-    "bicycle",
-    "traffic_cone",
-    "barrier",
-)
+OBJECTS = MATERIALS[MATERIALS.index("car") :]  # the ten nuScenes detection classes
 
 # Real-world sizes (length, width, height) in metres, mean and relative spread.
 OBJECT_SIZES: dict[str, tuple[tuple[float, float, float], float]] = {

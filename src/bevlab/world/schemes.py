@@ -25,26 +25,11 @@ from dataclasses import dataclass
 
 import torch
 
-from bevlab.world.materials import MATERIALS, M
+from bevlab.world.materials import MATERIALS, OBJECTS, M
 
 IGNORE = 255
 
-PON_CLASSES = (
-    "drivable_area",
-    "ped_crossing",
-    "walkway",
-    "carpark",
-    "car",
-    "truck",
-    "bus",
-    "trailer",
-    "construction_vehicle",
-    "pedestrian",
-    "motorcycle",
-    "bicycle",
-    "traffic_cone",
-    "barrier",
-)
+PON_CLASSES = ("drivable_area", "ped_crossing", "walkway", "carpark") + OBJECTS
 CITYSCAPES_TRAIN_IDS = (
     "road",
     "sidewalk",
@@ -160,18 +145,7 @@ class LabelScheme:
         return ok
 
 
-_OBJ_NUSC = (
-    "car",
-    "truck",
-    "bus",
-    "trailer",
-    "construction_vehicle",
-    "pedestrian",
-    "motorcycle",
-    "bicycle",
-    "traffic_cone",
-    "barrier",
-)
+_OBJ_NUSC = OBJECTS
 
 NUSCENES = LabelScheme(
     name="nuscenes",

@@ -1,0 +1,10 @@
+# @package _global_
+# Table 3.10: large depth model plus additive Gaussian noise, sigma 0.5 m.
+defaults:
+  - override /dataset: kitti360
+
+experiment: depth_noise_0.5
+mode: rendbev
+ablation:
+  targets:
+    depth_noise: 0.5

@@ -1,0 +1,10 @@
+# @package _global_
+# Table 3.10: depth from the small depth model (emulated Metric3D v2 small).
+defaults:
+  - override /dataset: kitti360
+
+experiment: depth_small
+mode: rendbev
+dataset:
+  world:
+    depth_model: small

@@ -1,0 +1,7 @@
+# @package _global_
+# Table 3.2: KITTI-360, no BEV labels (RendBEV with depth-based rendering).
+defaults:
+  - override /dataset: kitti360
+
+experiment: kitti360_rendbev
+mode: rendbev

@@ -1,0 +1,7 @@
+# @package _global_
+# Table 3.1: nuScenes, no BEV labels (RendBEV with depth-based rendering).
+defaults:
+  - override /dataset: nuscenes
+
+experiment: nuscenes_rendbev
+mode: rendbev

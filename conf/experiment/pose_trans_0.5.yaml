@@ -1,0 +1,10 @@
+# @package _global_
+# Table 3.11: translation noise sigma 0.5 m per target frame.
+defaults:
+  - override /dataset: kitti360
+
+experiment: pose_trans_0.5
+mode: rendbev
+ablation:
+  targets:
+    pose_trans_sigma: 0.5

@@ -1,0 +1,10 @@
+# @package _global_
+# Table 3.12: ground-truth PV semantics as rendering targets.
+defaults:
+  - override /dataset: kitti360
+
+experiment: pv_gt
+mode: rendbev
+ablation:
+  targets:
+    pv_source: gt

@@ -1,0 +1,10 @@
+# @package _global_
+# Table 3.8 (sequence ablation): t' = t.
+defaults:
+  - override /dataset: kitti360
+
+experiment: seq_t
+mode: rendbev
+ablation:
+  targets:
+    offsets: [0]

@@ -1,0 +1,7 @@
+# @package _global_
+# Table 3.9: Simple-BEV trained with RendBEV only (0 % BEV labels).
+defaults:
+  - override /dataset: kitti360
+
+experiment: simplebev_kitti360_0pct
+mode: rendbev

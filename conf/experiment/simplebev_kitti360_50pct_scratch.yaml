@@ -1,0 +1,9 @@
+# @package _global_
+# Table 3.9: Simple-BEV from scratch on 50 % of the BEV labels.
+defaults:
+  - override /dataset: kitti360
+
+experiment: simplebev_kitti360_50pct_scratch
+mode: supervised
+ablation:
+  label_fraction: 0.5
