@@ -6,11 +6,14 @@ and the ground material behind any solid (for emulated labellers that miss objec
 BEV ground truth on a ``BEVGrid`` in the reference frame's BEV (body) frame: each cell
 takes the material of what occupies its centre (objects over structures over tree
 crowns -- for schemes whose BEV is a top-down view -- over the ground), mapped through
-the label scheme. Valid = inside the field of
-view (the cell's ground point projects into the image) AND visible (the segment from the
-camera to the cell's surface point -- the occupant's top or the ground -- meets no other
-solid first; the role nuScenes' LiDAR occlusion mask plays) AND not ignored. Schemes
-with an occlusion class (vssim) label invisible cells inside the field of view with it.
+the label scheme. Valid = inside the field of view (the cell's ground point projects into
+the image) AND visible AND not ignored. Visibility follows the scheme's
+``occlusion_rule``: ``camera`` -- the segment from the camera to the cell's surface point
+(the occupant's top or the ground) meets no other solid first (strict; KITTI-360- and
+VS-Sim-like); ``pon`` -- as PON's nuScenes labels: some surface seen in the cell's image
+column lies at or beyond the cell's range (permissive: cells behind a car are valid when
+something farther is seen). Schemes with an occlusion class (vssim) label cells inside
+the field of view that the camera cannot see with it.
 """
 
 from __future__ import annotations
@@ -19,7 +22,16 @@ from dataclasses import dataclass
 
 import torch
 
-from bevlab.geometry import BEVGrid, CameraRig, invert, project, transform_points
+from bevlab.geometry import (
+    BEVGrid,
+    CameraRig,
+    invert,
+    pixel_grid,
+    points_to_bev,
+    project,
+    transform_points,
+    unproject_depth,
+)
 from bevlab.world.appearance import shade
 from bevlab.world.materials import OBJECTS, STRUCTURES, M
 from bevlab.world.raycast import box_corners, cast, first_solid, rect_pairs
@@ -110,6 +122,24 @@ def _occupants(
     return occ_mat, occ_inst, occ_top
 
 
+def _reach(
+    depth: torch.Tensor, rig: CameraRig, grid: BEVGrid, cells: torch.Tensor, cell_u: torch.Tensor
+) -> torch.Tensor:
+    """PON's occlusion rule with the camera's own returns: a cell is visible when some
+    surface seen in its image column lies at or beyond the cell's horizontal range from
+    the camera (PON uses the LiDAR returns along the cell's camera ray)."""
+    H, W = depth.shape
+    K, T = rig.K(), rig.T_bev_cam()
+    pts = points_to_bev(unproject_depth(pixel_grid(H, W).reshape(-1, 2), depth.reshape(-1), K), T)
+    cam_xy = T[:2, 3]
+    r_pix = torch.where(
+        depth.reshape(-1) > 0, (pts[:, :2] - cam_xy).norm(dim=1), torch.zeros(H * W)
+    )
+    reach = r_pix.reshape(H, W).max(0).values  # (W,) per image column
+    col = cell_u.round().long().clamp(0, W - 1)
+    return (cells - cam_xy).norm(dim=1) <= reach[col] + grid.resolution / 2
+
+
 def bev_truth(
     town: Town,
     scheme: LabelScheme,
@@ -117,12 +147,14 @@ def bev_truth(
     rig: CameraRig,
     T_world_cam: torch.Tensor,
     t: float,
+    depth: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """BEV ground truth at the reference pose ``T_world_cam`` (true) and time t.
 
     The grid lies in the BEV frame of the rig's nominal ``T_bev_cam`` attached to the true
-    camera (the vehicle body frame). Returns ``labels`` -- multilabel (C, Hb, Wb) bool or
-    multiclass (Hb, Wb) uint8 ids with 255 = ignore -- and ``valid`` (Hb, Wb) bool.
+    camera (the vehicle body frame). ``depth`` (H, W) is the camera's rendered z-depth,
+    needed by the ``pon`` occlusion rule. Returns ``labels`` -- multilabel (C, Hb, Wb)
+    bool or multiclass (Hb, Wb) uint8 ids with 255 = ignore -- and ``valid`` (Hb, Wb).
     """
     Hb, Wb = grid.shape
     T_world_bev = T_world_cam @ invert(rig.T_bev_cam())
@@ -169,6 +201,11 @@ def bev_truth(
         )
         vis = (tt >= 1.0 - 1e-3) | (has_occ[idx] & (hit_inst == occ_inst[idx]))
         visible[idx] = vis
+
+    if scheme.occlusion_rule == "pon":
+        if depth is None:
+            raise ValueError("the 'pon' occlusion rule needs the rendered depth map")
+        visible = _reach(depth, rig, grid, cells, px[:, 0]) & fov
 
     lut = scheme.material_bev_lut()  # (n_mat, C)
     occ_rows = torch.where(

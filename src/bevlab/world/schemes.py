@@ -93,6 +93,7 @@ class LabelScheme:
     never_found: dict[str, str] | None = None  # PV class -> what the labeller outputs instead
     object_classes: tuple[str, ...] = ()
     crowns_occupy: bool = False  # tree crowns hide the ground in the BEV (a top-down camera's view)
+    occlusion_rule: str = "camera"  # camera (strict visibility) | pon (PON's LiDAR-return rule)
 
     @property
     def num_classes(self) -> int:
@@ -190,6 +191,7 @@ NUSCENES = LabelScheme(
         ("walkway", "drivable_area", 0.05),
     ),
     never_found={"carpark": "drivable_area"},
+    occlusion_rule="pon",
     object_classes=_OBJ_NUSC,
 )
 

@@ -78,7 +78,7 @@ def render_sequence(
             fg,
         )
         dpred = predicted_depth(view.depth, errs, fg)
-        bev, valid = bev_truth(local, scheme, grid, rig, T_world_cam[k], t)
+        bev, valid = bev_truth(local, scheme, grid, rig, T_world_cam[k], t, view.depth)
         frames.append(
             Frame(
                 t,

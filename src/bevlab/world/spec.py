@@ -17,7 +17,7 @@ from bevlab.world.errors import DEPTH_PRESETS, DepthErrorConfig, PseudoLabelConf
 from bevlab.world.rigs import RigSampler, get_rig
 from bevlab.world.schemes import LabelScheme, get_scheme
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # bump whenever the generator writes different files for the same spec
 SPLIT_SEED_OFFSET = {"train": 0, "val": 50_000, "test": 75_000}
 
 
