@@ -10,7 +10,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from bevlab.config import register_resolvers
+from bevlab.config import check_same_run, register_resolvers
 
 register_resolvers()
 
@@ -20,6 +20,7 @@ def main(cfg: DictConfig) -> None:
     from bevlab.run import train
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    check_same_run(cfg, run_dir / "config.yaml")
     OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
     train(cfg, run_dir)
 

@@ -1,10 +1,14 @@
-"""OmegaConf resolvers used by conf/ (registered by the entry points before composing)."""
+"""Config helpers: OmegaConf resolvers used by conf/ and the run-directory check."""
 
 from __future__ import annotations
 
 import hashlib
+from pathlib import Path
 
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
+
+# keys that may differ between a run and its resumption (they do not change results)
+VOLATILE = ("trainer.progress_bar", "data.num_workers", "data.gen_workers", "paths")
 
 
 def overrides_hash(overrides: str) -> str:
@@ -15,3 +19,25 @@ def overrides_hash(overrides: str) -> str:
 def register_resolvers() -> None:
     if not OmegaConf.has_resolver("overrides_hash"):
         OmegaConf.register_new_resolver("overrides_hash", overrides_hash)
+
+
+def check_same_run(cfg: DictConfig, saved: Path) -> None:
+    """Refuse to resume a run directory whose saved config differs from ``cfg`` (e.g. the
+    code or a config file changed since): resuming would mix two experiments."""
+    if not saved.is_file():
+        return
+    old = OmegaConf.to_container(OmegaConf.load(saved), resolve=True)
+    new = OmegaConf.to_container(cfg, resolve=True)
+    for key in VOLATILE:
+        for d in (old, new):
+            node = d
+            *parents, leaf = key.split(".")
+            for p in parents:
+                node = node.get(p, {})
+            node.pop(leaf, None)
+    if old != new:
+        diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+        raise ValueError(
+            f"{saved.parent}: holds a run of another configuration (differs in {diff}); "
+            f"delete the folder to start over, or change an override to get a new run directory"
+        )

@@ -17,7 +17,7 @@ from bevlab.config import overrides_hash
 from bevlab.data.datamodule import SyntheticDataModule
 from bevlab.data.encodings import atomic_write_bytes
 from bevlab.geometry import BEVGrid
-from bevlab.lit.callbacks import StepTimer
+from bevlab.lit.callbacks import StepTimer, Visualiser
 from bevlab.lit.task import BEVTask
 from bevlab.losses import count_multiclass, count_multilabel
 from bevlab.metrics import MaskedIoU
@@ -263,7 +263,10 @@ def train_stage(cfg: DictConfig, run_dir: Path) -> dict:
             every_n_train_steps=cfg.trainer.ckpt_every,
         ),
         timer,
+        Visualiser(str(run_dir), cfg.trainer.get("vis_every", 0)),
     ]
+    if cfg.trainer.progress_bar:
+        callbacks.append(L.pytorch.callbacks.RichProgressBar())
     logger = instantiate(cfg.logger, save_dir=str(run_dir)) if cfg.logger.get("_target_") else False
     trainer = L.Trainer(
         accelerator=cfg.trainer.accelerator,

@@ -1,0 +1,23 @@
+import pytest
+from omegaconf import OmegaConf
+
+from bevlab.config import check_same_run, overrides_hash
+
+
+def test_overrides_hash_is_stable_and_names_the_default_run():
+    assert overrides_hash("") == "default"
+    assert overrides_hash("a=1,b=2") == overrides_hash("a=1,b=2") != overrides_hash("a=1,b=3")
+
+
+def test_resuming_a_run_of_another_config_is_refused(tmp_path):
+    saved = tmp_path / "config.yaml"
+    cfg = OmegaConf.create({"model": {"z_bins": 8}, "data": {"num_workers": 2}, "seed": 0})
+    check_same_run(cfg, saved)  # nothing saved yet
+    OmegaConf.save(cfg, saved)
+    check_same_run(
+        OmegaConf.create({"model": {"z_bins": 8}, "data": {"num_workers": 0}, "seed": 0}), saved
+    )
+    with pytest.raises(ValueError, match=r"another configuration \(differs in \['model'\]\)"):
+        check_same_run(
+            OmegaConf.create({"model": {"z_bins": 4}, "data": {"num_workers": 2}, "seed": 0}), saved
+        )
