@@ -1,3 +1,3 @@
 # the thesis' loss for this dataset
 defaults:
-  - weighted_ce
+  - skyeye_ce

@@ -32,8 +32,9 @@ def bev_grid(cfg: DictConfig) -> BEVGrid:
 def build_datamodule(cfg: DictConfig, mode: str) -> SyntheticDataModule:
     if cfg.dataset.kind != "synthetic":
         raise ValueError(
-            f"dataset '{cfg.dataset.name}': only synthetic datasets are built so far "
-            f"(real adapters are not implemented yet); use dataset=synthetic_nuscenes"
+            f"dataset '{cfg.dataset.name}' (expected at {cfg.dataset.root}): bevlab cannot read the "
+            f"real {cfg.dataset.kind} data yet (its adapter is not built); run the same recipe on "
+            f"the synthetic twin with dataset=synthetic_{cfg.dataset.kind}"
         )
     return SyntheticDataModule(
         world=OmegaConf.to_container(cfg.dataset.world, resolve=True),

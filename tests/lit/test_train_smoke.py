@@ -125,7 +125,10 @@ def test_every_experiment_composes(name):
 
 
 def test_real_dataset_missing_says_what_to_do(tmp_path):
-    with pytest.raises(ValueError, match="dataset=synthetic_nuscenes"):
+    with pytest.raises(
+        ValueError,
+        match=r"expected at .*nuscenes.*cannot read the real nuscenes.*dataset=synthetic_nuscenes",
+    ):
         train(_cfg(tmp_path, ["+experiment=nuscenes_5pct"]), tmp_path)
 
 

@@ -61,7 +61,7 @@ class StepTimer(L.Callback):
 class Visualiser(L.Callback):
     """Every ``every_n_steps`` training steps, an image of the first sample: RGB, the BEV
     prediction, and (RendBEV) the rendered first target view next to its PV target.
-    Written to ``<run_dir>/vis/step_XXXXXX.png`` and, with a WandbLogger, logged there."""
+    Written to ``<run_dir>/vis/step_<step>.png`` and, with a WandbLogger, logged there."""
 
     def __init__(self, run_dir: str, every_n_steps: int = 100):
         super().__init__()
