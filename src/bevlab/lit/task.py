@@ -81,7 +81,6 @@ class BEVTask(L.LightningModule):
             )
             valid = valid & batch["tgt_valid"]
             target = batch["tgt_semantics"]
-            B, S = pred.shape[:2]
             pred = pred.flatten(0, 1)
             target = target.flatten(0, 1)
             valid = valid.flatten(0, 1)
