@@ -257,3 +257,56 @@ def test_every_class_appears_in_default_dataset(scheme):
             seen_pv[f.semantics.long().unique()] = True
     missing = [c for c, s in zip(sch.bev_classes, seen_bev.tolist()) if not s]
     assert not missing, f"{scheme}: BEV classes never seen: {missing}"
+
+
+def test_occlusion_rules_behind_a_car():
+    from bevlab.geometry import BEVGrid
+    from bevlab.world.frame import bev_truth
+    from bevlab.world.schemes import KITTI360, NUSCENES
+
+    t = _flat_empty_town()
+    rig = CameraRig("o", 96, 54, 70.0, CameraMount(height=1.5))
+    T = torch.eye(4)
+    T[:3, :3] = rig.T_bev_cam()[:3, :3]
+    T[:3, 3] = torch.tensor([0.0, float(t.roads[0].points[40, 1]), 1.5])
+    T[0, 3] = float(t.roads[0].points[40, 0])
+    # a car 10 m ahead on the optical axis (7.75-12.25 m), and a building far behind it
+    fwd = T[:3, 2]
+    car = torch.tensor(
+        [
+            [
+                T[0, 3] + 10 * fwd[0],
+                T[1, 3] + 10 * fwd[1],
+                -0.2,
+                math.atan2(fwd[1], fwd[0]),
+                4.5,
+                1.9,
+                1.7,
+            ]
+        ]
+    )
+    far = torch.tensor(
+        [
+            [
+                T[0, 3] + 45 * fwd[0],
+                T[1, 3] + 45 * fwd[1],
+                -0.5,
+                math.atan2(fwd[1], fwd[0]),
+                4.0,
+                30.0,
+                12.0,
+            ]
+        ]
+    )
+    t.boxes = torch.cat([car, far])
+    t.box_material = torch.tensor([M["car"], M["building"]])
+    t.box_instance = torch.tensor([1, 2])
+    grid = BEVGrid(x=(1.0, 33.0), y=(16.0, -16.0), resolution=0.5)
+    view = render_view(t, rig, T, 0.0, 0)
+    _, strict = bev_truth(t, KITTI360, grid, rig, T, 0.0, view.depth)
+    _, pon = bev_truth(t, NUSCENES, grid, rig, T, 0.0, view.depth)
+    rc, _ = grid.metric_to_cell(torch.tensor([[15.0, 0.0]]))  # 15 m ahead: behind the car
+    r, c = rc[0].tolist()
+    assert not strict[r, c] and pon[r, c]
+    rc, _ = grid.metric_to_cell(torch.tensor([[10.0, 0.0]]))  # the car's own cell is valid in both
+    assert strict[rc[0, 0], rc[0, 1]] and pon[rc[0, 0], rc[0, 1]]
