@@ -660,9 +660,8 @@ class _TownBuilder:
                     s += 2.7
 
     def _near_junction(self, p: torch.Tensor) -> bool:
-        return bool(self.on_roads.flatten()[self.town._index(p)] > 1) or bool(
-            (self.town.edge_at(p) < -0.0) & (self.road_id.flatten()[self.town._index(p)] < 0)
-        )
+        """Whether point p (2,) lies where two road surfaces overlap."""
+        return bool(self.on_roads.flatten()[self.town._index(p)] > 1)
 
     def _roadworks(self) -> None:
         for _ in range(self.choice([0, 1, 2], [0.3, 0.45, 0.25])):
