@@ -272,32 +272,15 @@ def test_occlusion_rules_behind_a_car():
     T[0, 3] = float(t.roads[0].points[40, 0])
     # a car 10 m ahead on the optical axis (7.75-12.25 m), and a building far behind it
     fwd = T[:3, 2]
-    car = torch.tensor(
-        [
-            [
-                T[0, 3] + 10 * fwd[0],
-                T[1, 3] + 10 * fwd[1],
-                -0.2,
-                math.atan2(fwd[1], fwd[0]),
-                4.5,
-                1.9,
-                1.7,
-            ]
-        ]
-    )
-    far = torch.tensor(
-        [
-            [
-                T[0, 3] + 45 * fwd[0],
-                T[1, 3] + 45 * fwd[1],
-                -0.5,
-                math.atan2(fwd[1], fwd[0]),
-                4.0,
-                30.0,
-                12.0,
-            ]
-        ]
-    )
+    yaw = math.atan2(fwd[1], fwd[0])
+
+    def box_ahead(dist, z0, length, width, height):
+        return torch.tensor(
+            [[T[0, 3] + dist * fwd[0], T[1, 3] + dist * fwd[1], z0, yaw, length, width, height]]
+        )
+
+    car = box_ahead(10.0, -0.2, 4.5, 1.9, 1.7)
+    far = box_ahead(45.0, -0.5, 4.0, 30.0, 12.0)
     t.boxes = torch.cat([car, far])
     t.box_material = torch.tensor([M["car"], M["building"]])
     t.box_instance = torch.tensor([1, 2])
