@@ -7,6 +7,8 @@ defaults:
   - dataset: synthetic_nuscenes
   - model: simple_bev
   - ablation: default
+  - ablation/offsets: t-1_t+6
+  - ablation/pose_noise: none
   - _self_
   - profile: quick        # after _self_: a profile overrides sizes set above
 

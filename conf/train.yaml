@@ -9,6 +9,8 @@ defaults:
   - renderer: depth
   - loss: ${dataset}            # loss/<dataset>.yaml picks the thesis loss of that dataset
   - ablation: default
+  - ablation/offsets: t-1_t+6     # t' in t-1 .. t+6 (thesis default)
+  - ablation/pose_noise: none
   - _self_
   - profile: quick        # after _self_: a profile overrides sizes set above
 

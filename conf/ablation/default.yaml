@@ -1,8 +1,8 @@
+# Target frames, depth, pose and PV label source of RendBEV (Tables 3.8-3.12), label fraction.
+# offsets and pose noise are config groups (ablation/offsets, ablation/pose_noise) so that
+# a multirun or a sweep can name a table row: `-m ablation/offsets=t,t-1_t+1,t-1_t+6`.
 targets:
-  offsets: [-1, 0, 1, 2, 3, 4, 5, 6]   # t' in t-1 .. t+6 (thesis default)
   depth_source: pred                    # gt | pred (emulated monocular depth, 'large')
   depth_noise: 0.0
-  pose_trans_sigma: 0.0
-  pose_rot_sigma: 0.0
   pv_source: pseudo                     # gt | pseudo
 label_fraction: 1.0

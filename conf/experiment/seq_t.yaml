@@ -2,9 +2,7 @@
 # Table 3.8 (sequence ablation): t' = t.
 defaults:
   - override /dataset: kitti360
+  - override /ablation/offsets: t
 
 experiment: seq_t
 mode: rendbev
-ablation:
-  targets:
-    offsets: [0]

@@ -7,3 +7,4 @@ progress_bar: true
 deterministic: warn      # grid_sample's CUDA backward has no deterministic kernel
 threads: 8
 vis_every: 1000
+val_every_n_epochs: 1

@@ -7,6 +7,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+# the Hydra config tree of the repository (the package is installed in editable mode)
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+
 # keys that may differ between a run and its resumption (they do not change results)
 VOLATILE = ("trainer.progress_bar", "data.num_workers", "data.gen_workers", "paths")
 

@@ -179,10 +179,12 @@ def write_json(path: Path, data: dict) -> None:
     atomic_write_bytes(path, json.dumps(data, indent=1, sort_keys=True).encode())
 
 
-def train(cfg: DictConfig, run_dir: Path) -> dict:
-    """One training job, or a recipe of ``stages`` (e.g. RendBEV pretraining, then fine-tuning)."""
+def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:
+    """One training job, or a recipe of ``stages`` (e.g. RendBEV pretraining, then fine-tuning).
+
+    ``callbacks`` (e.g. a pruning callback) join the trainer of the job, or of the last stage."""
     if not cfg.get("stages"):
-        return train_stage(cfg, run_dir)
+        return train_stage(cfg, run_dir, callbacks)
     build_datamodule(cfg, "rendbev")  # fails early on an unavailable dataset
     ckpt = cfg.get("pretrained_ckpt")
     metrics: dict = {}
@@ -210,7 +212,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict:
             stage_dir = run_dir / name
             stage_dir.mkdir(parents=True, exist_ok=True)
             OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
-            final = train_stage(stage, stage_dir)
+            final = train_stage(stage, stage_dir, callbacks)
             metrics.update({f"{name}/{k}": v for k, v in final.items() if k.startswith("val/")})
             metrics.update(
                 {k: v for k, v in final.items() if k.startswith("val/") or k in ("step", "epoch")}
@@ -242,7 +244,7 @@ def pretrain_dir(stage: DictConfig) -> Path:
     return Path(stage.paths.output_dir) / "train" / "pretrain" / f"{stage.dataset.name}-{h}"
 
 
-def train_stage(cfg: DictConfig, run_dir: Path) -> dict:
+def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:
     """Fit (resuming from ``checkpoints/last.ckpt`` if present), evaluate on val, write metrics.json."""
     t_start = time.time()
     L.seed_everything(cfg.seed, workers=True)
@@ -265,9 +267,11 @@ def train_stage(cfg: DictConfig, run_dir: Path) -> dict:
         ),
         timer,
         Visualiser(str(run_dir), cfg.trainer.get("vis_every", 0)),
+        *(callbacks or []),
     ]
     if cfg.trainer.progress_bar:
         callbacks.append(L.pytorch.callbacks.RichProgressBar())
+    val_every = cfg.trainer.val_every_n_epochs  # 0: evaluate only after fit
     logger = instantiate(cfg.logger, save_dir=str(run_dir)) if cfg.logger.get("_target_") else False
     trainer = L.Trainer(
         accelerator=cfg.trainer.accelerator,
@@ -275,8 +279,9 @@ def train_stage(cfg: DictConfig, run_dir: Path) -> dict:
         precision=cfg.trainer.precision,
         max_steps=cfg.trainer.max_steps,
         val_check_interval=None,
-        check_val_every_n_epoch=None,
-        limit_val_batches=0,
+        check_val_every_n_epoch=val_every or None,
+        limit_val_batches=1.0 if val_every else 0,
+        num_sanity_val_steps=0,
         logger=logger,
         callbacks=callbacks,
         enable_progress_bar=cfg.trainer.progress_bar,
