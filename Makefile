@@ -40,7 +40,7 @@ reproduce-tables: $(STAMP)
 	@echo "reproduce-tables: not built yet (the report package, issue 'make reproduce-tables', is missing)" >&2; exit 2
 
 sweep: $(STAMP)
-	@echo "sweep: not built yet (the Optuna driver src/sweep.py, issue 'Sweeps', is missing)" >&2; exit 2
+	$(PY) src/sweep.py sweep=$(SWEEP) $(ARGS)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
@@ -24,20 +25,30 @@ def register_resolvers() -> None:
         OmegaConf.register_new_resolver("overrides_hash", overrides_hash)
 
 
+def result_defining(cfg: DictConfig) -> dict:
+    """The resolved config without the keys that do not change results (``VOLATILE``)."""
+    d = OmegaConf.to_container(cfg, resolve=True)
+    for key in VOLATILE:
+        node = d
+        *parents, leaf = key.split(".")
+        for p in parents:
+            node = node.get(p, {})
+        node.pop(leaf, None)
+    return d
+
+
+def config_hash(cfg: DictConfig) -> str:
+    """A short name for what a run computes: equal for configs that train the same thing,
+    however they were composed (e.g. a sweep's ``ablation/pose_noise=none`` and the default)."""
+    return overrides_hash(json.dumps(result_defining(cfg), sort_keys=True, default=str))
+
+
 def check_same_run(cfg: DictConfig, saved: Path) -> None:
     """Refuse to resume a run directory whose saved config differs from ``cfg`` (e.g. the
     code or a config file changed since): resuming would mix two experiments."""
     if not saved.is_file():
         return
-    old = OmegaConf.to_container(OmegaConf.load(saved), resolve=True)
-    new = OmegaConf.to_container(cfg, resolve=True)
-    for key in VOLATILE:
-        for d in (old, new):
-            node = d
-            *parents, leaf = key.split(".")
-            for p in parents:
-                node = node.get(p, {})
-            node.pop(leaf, None)
+    old, new = result_defining(OmegaConf.load(saved)), result_defining(cfg)
     if old != new:
         diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
         raise ValueError(

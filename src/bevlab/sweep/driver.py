@@ -6,7 +6,7 @@ budget spent by others stops without running. Each running trial carries a heart
 (user attrs ``worker`` = host:pid and ``heartbeat`` = unix time, refreshed every
 ``heartbeat_interval`` s). A trial whose worker died (its process is gone on this host,
 or no heartbeat for 3 intervals) is failed and requeued with the same parameters; the
-trial's run directory is keyed by its overrides, so the retry resumes from the dead
+runner keys a trial's run directory by its config, so the retry resumes from the dead
 trial's last checkpoint. A trial that raises is recorded as failed with its error, and
 the study goes on; Ctrl-C requeues the interrupted trial and exits.
 """
@@ -22,7 +22,6 @@ import time
 import optuna
 from optuna.trial import TrialState
 
-from bevlab.config import overrides_hash
 from bevlab.sweep.spec import SweepSpec, format_value
 from bevlab.sweep.storage import open_storage
 
@@ -154,18 +153,18 @@ def run_sweep(spec: SweepSpec) -> optuna.Study:
                 raise OverBudget(f"trial {trial.number}: budget of {budget} already spent")
         params = {p.name: p.suggest(trial) for p in spec.params}
         overrides = trial_overrides(spec, params)
-        run_dir = spec.study_dir / "trials" / overrides_hash(" ".join(overrides))
         trial.set_user_attr("overrides", overrides)
-        trial.set_user_attr("run_dir", str(run_dir))
-        print(f"[sweep] trial {trial.number}: {' '.join(overrides)} -> {run_dir}", flush=True)
+        print(f"[sweep] trial {trial.number}: {' '.join(overrides)}", flush=True)
         with Heartbeat(trial, spec.heartbeat_interval):
             try:
-                metrics = runner(trial, overrides, run_dir, monitor)
+                return objective_values(trial, runner(trial, overrides, monitor))
             except optuna.TrialPruned:
                 raise
             except Exception as e:
                 trial.set_user_attr("error", f"{type(e).__name__}: {e}"[-2000:])
                 raise
+
+    def objective_values(trial: optuna.Trial, metrics: dict):
         floats = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
         trial.set_user_attr("metrics", floats)
         missing = [o.metric for o in spec.objectives if o.metric not in floats]

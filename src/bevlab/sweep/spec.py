@@ -43,6 +43,16 @@ class SpecError(ValueError):
     """A sweep spec or a command-line argument with an impossible value."""
 
 
+class WorkerGridSampler(optuna.samplers.GridSampler):
+    """A GridSampler that leaves stopping to the sweep worker (which counts the budget).
+
+    Optuna's ``after_trial`` stops the study when the grid is exhausted, which fails
+    outside ``optimize`` and on a requeued trial (it has fixed parameters, no grid id)."""
+
+    def after_trial(self, study, trial, state, values) -> None:
+        pass
+
+
 @dataclass(frozen=True)
 class Param:
     """One dimension of the search space; ``name`` is the Hydra override key."""
@@ -126,7 +136,8 @@ class SweepSpec:
         kw = {k: v for k, v in self.sampler.items() if k != "name"}
         name = self.sampler["name"]
         if name == "grid":
-            return optuna.samplers.GridSampler(self.grid(), **kw)
+            kw.setdefault("seed", 0)  # Optuna shuffles the grid: a fixed, reproducible order
+            return WorkerGridSampler(self.grid(), **kw)
         cls = {
             "tpe": optuna.samplers.TPESampler,
             "random": optuna.samplers.RandomSampler,
@@ -185,7 +196,7 @@ def _param(name: str, node: dict) -> Param:
 
 
 def load_spec(args: list[str], sweeps_dir: Path) -> tuple[SweepSpec, bool]:
-    """Parse ``sweep=<name> [spec key=value ...] [training override ...]``; returns the
+    """Parse ``sweep=<name or path.yaml> [spec key=value ...] [training override ...]``; returns the
     checked spec and whether a report (instead of a run) was asked for."""
     spec_args, train_args = [], []
     for a in args:
@@ -198,7 +209,8 @@ def load_spec(args: list[str], sweeps_dir: Path) -> tuple[SweepSpec, bool]:
     if not name:
         available = sorted(p.stem for p in sweeps_dir.glob("*.yaml"))
         raise SpecError(f"give sweep=<name>; available in {sweeps_dir}: {available}")
-    path = sweeps_dir / f"{name}.yaml"
+    path = Path(name) if str(name).endswith(".yaml") else sweeps_dir / f"{name}.yaml"
+    name = path.stem
     if not path.is_file():
         available = sorted(p.stem for p in sweeps_dir.glob("*.yaml"))
         raise SpecError(f"sweep={name}: no file {path}; available: {available}")

@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+import random
+import time
 from pathlib import Path
 
 import optuna
@@ -25,11 +27,24 @@ def open_storage(url: str | None, study_dir: Path) -> optuna.storages.BaseStorag
             path = Path(url[len("journal:") :])
             path.parent.mkdir(parents=True, exist_ok=True)
             return JournalStorage(JournalFileBackend(str(path)))
-        if url.startswith("sqlite:"):
-            # several local workers: wait for the file lock instead of failing at once
-            return RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 60}})
         if "://" not in url:
             raise ValueError("expected journal:<path> or a database URL such as postgresql://...")
-        return RDBStorage(url, engine_kwargs={"pool_pre_ping": True})
+        if url.startswith("sqlite:"):
+            # several local workers: wait for the file lock instead of failing at once
+            return _rdb(url, {"connect_args": {"timeout": 60}})
+        return _rdb(url, {"pool_pre_ping": True})
     except Exception as e:
         raise RuntimeError(f"storage={url}: cannot open the Optuna storage: {e}") from e
+
+
+def _rdb(url: str, engine_kwargs: dict, attempts: int = 5) -> RDBStorage:
+    """RDBStorage, retried: workers started together on an empty database race to create
+    its tables, and all but one fail once (e.g. PostgreSQL's duplicate type names)."""
+    for _ in range(attempts - 1):
+        try:
+            return RDBStorage(url, engine_kwargs=engine_kwargs)
+        except ImportError:
+            raise
+        except Exception:
+            time.sleep(0.5 + random.random())
+    return RDBStorage(url, engine_kwargs=engine_kwargs)

@@ -3,13 +3,14 @@ trial's overrides (compose API), train and evaluate in the trial's run directory
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import optuna
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from bevlab.config import CONF_DIR, check_same_run, register_resolvers
+from bevlab.config import CONF_DIR, check_same_run, config_hash, register_resolvers
 
 
 def compose_train(overrides: list[str]):
@@ -18,16 +19,23 @@ def compose_train(overrides: list[str]):
         return compose("train", overrides=list(overrides))
 
 
-def train_trial(
-    trial: optuna.Trial, overrides: list[str], run_dir: Path, monitor: str | None
-) -> dict:
-    """Train one configuration; with ``monitor``, report it after each validation to the
-    trial (``PyTorchLightningPruningCallback``) so that the pruner can stop it early."""
+def train_trial(trial: optuna.Trial, overrides: list[str], monitor: str | None) -> dict:
+    """Train one configuration in ``<outputs>/sweep/runs/<config hash>``; a configuration
+    already trained there (by this or another study) is reused, an unfinished one resumed.
+    With ``monitor``, report it after each validation to the trial
+    (``PyTorchLightningPruningCallback``) so that the pruner can stop it early."""
     from optuna_integration import PyTorchLightningPruningCallback
 
     from bevlab.run import train
 
     cfg = compose_train(overrides)
+    run_dir = Path(cfg.paths.output_dir) / "sweep" / "runs" / config_hash(cfg)
+    trial.set_user_attr("run_dir", str(run_dir))
+    done = run_dir / "metrics.json"
+    if done.is_file() and (run_dir / "config.yaml").is_file():
+        check_same_run(cfg, run_dir / "config.yaml")
+        print(f"[sweep] trial {trial.number}: reusing the finished run {run_dir}", flush=True)
+        return json.loads(done.read_text())
     callbacks = []
     if monitor:
         if cfg.trainer.val_every_n_epochs <= 0:

@@ -1,0 +1,301 @@
+"""The sweep driver: specs, grid sweeps through training, pruning, shared storages,
+resuming after a kill, PostgreSQL."""
+
+import csv
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+import yaml
+
+from bevlab.sweep.driver import run_sweep
+from bevlab.sweep.report import write_report
+from bevlab.sweep.spec import SpecError, load_spec
+from bevlab.sweep.storage import open_storage
+
+ROOT = Path(__file__).resolve().parents[2]
+TOY = "tests.sweep.toy:runner"
+
+
+def _spec_file(tmp_path, name="toy", **spec):
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def _toy(tmp_path, name="toy", **kw):
+    spec = {
+        "runner": TOY,
+        "params": {"x": {"type": "categorical", "choices": [1, 2, 3, 4]}},
+        "objective": {"metric": "score", "direction": "maximize"},
+        "sampler": {"name": "grid"},
+        "output_dir": str(tmp_path / "out"),
+    }
+    spec.update(kw)
+    return _spec_file(tmp_path, name, **spec)
+
+
+def _log_lines(path):
+    return path.read_text().split()[::2] if path.exists() else []
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (
+            {"params": {"x": {"type": "float", "low": 1.0, "high": 1.0}}},
+            "params.x: expected low < high",
+        ),
+        (
+            {"params": {"x": {"type": "float", "low": 0.0, "high": 1.0, "log": True}}},
+            "needs low > 0",
+        ),
+        ({"params": {"x": {"type": "categorical", "choices": [1, 1]}}}, "without duplicates"),
+        ({"params": {"x": {"type": "uniform"}}}, "params.x.type"),
+        ({"sampler": {"name": "cma"}}, "sampler.name"),
+        ({"sampler": {"name": "tpe"}}, "n_trials: required"),
+        ({"objective": {"metric": "score", "direction": "up"}}, "direction maximize|minimize"),
+        ({"colour": "red"}, "unknown keys ['colour']"),
+        (
+            {
+                "objective": [
+                    {"metric": "a", "direction": "maximize"},
+                    {"metric": "b", "direction": "minimize"},
+                ],
+                "pruner": {"name": "median"},
+            },
+            "cannot prune multi-objective",
+        ),
+    ],
+)
+def test_bad_specs_name_the_key(tmp_path, change, message):
+    path = _toy(tmp_path, **change)
+    with pytest.raises(
+        SpecError, match=message.replace("[", r"\[").replace("]", r"\]").replace("|", r"\|")
+    ):
+        load_spec([f"sweep={path}"], tmp_path)
+
+
+def test_unknown_sweep_lists_the_available_ones():
+    with pytest.raises(SpecError, match="available: .*sequence_length"):
+        load_spec(["sweep=nope"], ROOT / "sweeps")
+
+
+def test_shipped_sweeps_parse():
+    names = sorted(p.stem for p in (ROOT / "sweeps").glob("*.yaml"))
+    assert {
+        "sequence_length",
+        "depth_noise",
+        "pose_noise",
+        "pv_labels",
+        "finetune_splits",
+        "viewpoints",
+        "hparams",
+    } <= set(names)
+    for n in names:
+        spec, _ = load_spec([f"sweep={n}"], ROOT / "sweeps")
+        assert spec.budget() >= 2
+
+
+def test_grid_sweep_of_three_smoke_trainings(tmp_path):
+    path = _spec_file(
+        tmp_path,
+        "grid3",
+        overrides=[
+            "profile=smoke",
+            f"paths.output_dir={tmp_path}/out",
+            f"paths.cache_dir={tmp_path}/cache",
+        ],
+        params={
+            "ablation/offsets": {"type": "categorical", "choices": ["t", "t-1_t+1", "t-1_t+6"]}
+        },
+        objective={"metric": "val/mIoU", "direction": "maximize"},
+        sampler={"name": "grid"},
+        output_dir=str(tmp_path / "out"),
+    )
+    spec, _ = load_spec([f"sweep={path}"], tmp_path)
+    study = run_sweep(spec)
+    out = write_report(study, spec)
+    rows = list(csv.DictReader((out / "trials.csv").open()))
+    assert sorted(r["ablation/offsets"] for r in rows) == ["t", "t-1_t+1", "t-1_t+6"]
+    assert all(r["state"] == "complete" and 0.0 <= float(r["val/mIoU"]) <= 1.0 for r in rows)
+    assert len({r["run_dir"] for r in rows}) == 3
+    assert "| t-1_t+6 |" in (out / "trials.md").read_text()
+    assert (out / "history.png").stat().st_size > 1000 and (out / "metric_vs_param.png").is_file()
+    # rerun: the study is complete, nothing runs again
+    n = len(study.trials)
+    assert len(run_sweep(spec).trials) == n
+
+
+def test_median_pruner_prunes_the_worst_trial(tmp_path, monkeypatch):
+    monkeypatch.setenv("TOY_LOG", str(tmp_path / "log"))
+    path = _toy(
+        tmp_path,
+        params={"x": {"type": "categorical", "choices": [1, 2, 3]}},
+        pruner={"name": "median", "n_startup_trials": 2, "n_warmup_steps": 0},
+    )
+    spec, _ = load_spec([f"sweep={path}"], tmp_path)
+    study = run_sweep(spec)
+    states = [t.state for t in sorted(study.trials, key=lambda t: t.number)]
+    # trial k reports (10 - k) * (step + 1): trial 2 is below the median at step 0
+    assert states == [optuna.trial.TrialState.COMPLETE] * 2 + [optuna.trial.TrialState.PRUNED]
+    assert list(study.trials[2].intermediate_values) == [0]
+
+
+def test_a_crashing_trial_is_recorded_and_the_study_goes_on(tmp_path, monkeypatch):
+    monkeypatch.setenv("TOY_LOG", str(tmp_path / "log"))
+    path = _toy(
+        tmp_path,
+        objective={"metric": "no_such_metric", "direction": "maximize"},
+        params={"x": {"type": "categorical", "choices": [1, 2]}},
+    )
+    spec, _ = load_spec([f"sweep={path}"], tmp_path)
+    study = run_sweep(spec)
+    assert [t.state.name for t in study.trials] == ["FAIL", "FAIL"]
+    assert "no_such_metric" in study.trials[0].user_attrs["error"]
+
+
+def _worker(spec_path, env, *args):
+    return subprocess.Popen(
+        [sys.executable, str(ROOT / "src" / "sweep.py"), f"sweep={spec_path}", *args],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+def _env(tmp_path, sleep):
+    return {
+        **os.environ,
+        "PYTHONPATH": str(ROOT),
+        "TOY_LOG": str(tmp_path / "log"),
+        "TOY_SLEEP": str(sleep),
+    }
+
+
+def _two_workers(tmp_path, storage):
+    path = _toy(tmp_path, storage=storage, heartbeat_interval=1)
+    env = _env(tmp_path, 0.1)
+    procs = [_worker(path, env) for _ in range(2)]
+    outs = [p.communicate(timeout=240)[0] for p in procs]
+    assert all(p.returncode == 0 for p in procs), "\n".join(outs)
+    runs = (tmp_path / "log").read_text().split()
+    xs, pids = runs[::2], runs[1::2]
+    assert sorted(xs) == ["1.0", "2.0", "3.0", "4.0"], "a trial ran twice or not at all"
+    study = optuna.load_study(study_name="toy", storage=open_storage(storage, tmp_path))
+    assert (
+        sorted(t.state.name for t in study.trials if "over_budget" not in t.user_attrs)
+        == ["COMPLETE"] * 4
+    )
+    return set(pids)
+
+
+def test_two_workers_share_a_journal_storage(tmp_path):
+    pids = _two_workers(tmp_path, f"journal:{tmp_path}/journal.log")
+    assert len(pids) == 2, "both workers should have run trials"
+
+
+def test_killed_sweep_resumes_without_rerunning_finished_trials(tmp_path):
+    path = _toy(
+        tmp_path, heartbeat_interval=1, params={"x": {"type": "categorical", "choices": [1, 2, 3]}}
+    )
+    env = _env(tmp_path, 0.5)
+    log = tmp_path / "log"
+    p = _worker(path, env)
+    deadline = time.time() + 120
+    while len(_log_lines(log)) < 2 and time.time() < deadline:  # trial 0 done, trial 1 running
+        time.sleep(0.1)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    first = _log_lines(log)
+    assert len(first) == 2
+    p = _worker(path, env)
+    out = p.communicate(timeout=120)[0]
+    assert p.returncode == 0, out
+    assert "died" in out and "requeued" in out
+    runs = _log_lines(log)
+    assert runs.count(first[0]) == 1, "a finished trial ran again"
+    assert sorted(set(runs)) == ["1.0", "2.0", "3.0"] and runs.count(first[1]) == 2
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def postgres(tmp_path):
+    initdb, pg_ctl = shutil.which("initdb"), shutil.which("pg_ctl")
+    if not (initdb and pg_ctl):
+        pytest.skip("PostgreSQL (initdb, pg_ctl) is not installed")
+    # outside pytest's private (0700) tmp tree: the server may run as another user
+    data = Path(tempfile.mkdtemp(prefix="bevlab-pg-"))
+    as_user = []
+    if os.geteuid() == 0:  # PostgreSQL refuses to run as root
+        shutil.chown(data, "postgres")
+        as_user = ["runuser", "-u", "postgres", "--"]
+    port = _free_port()
+    subprocess.run(
+        [*as_user, initdb, "-D", str(data), "-A", "trust", "-U", "postgres"],
+        check=True,
+        capture_output=True,
+    )
+    subprocess.run(
+        [
+            *as_user,
+            pg_ctl,
+            "-D",
+            str(data),
+            "-o",
+            f"-p {port} -k {data} -h 127.0.0.1",
+            "-w",
+            "start",
+            "-l",
+            str(data / "log"),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    yield f"postgresql://postgres@127.0.0.1:{port}/postgres"
+    subprocess.run(
+        [*as_user, pg_ctl, "-D", str(data), "-m", "immediate", "stop"], capture_output=True
+    )
+    shutil.rmtree(data, ignore_errors=True)
+
+
+def test_two_workers_share_a_postgresql_study(tmp_path, postgres):
+    assert len(_two_workers(tmp_path, postgres)) >= 1
+
+
+def test_hydra_multirun_grid_gives_each_job_a_stable_directory(tmp_path):
+    cmd = [
+        sys.executable,
+        str(ROOT / "src" / "train.py"),
+        "-m",
+        "ablation/offsets=t,t-1_t+1",
+        "profile=smoke",
+        f"paths.output_dir={tmp_path}/out",
+        f"paths.cache_dir={tmp_path}/cache",
+    ]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    runs = sorted((tmp_path / "out" / "train" / "multirun" / "rendbev").glob("*/metrics.json"))
+    assert len(runs) == 2
+    offsets = sorted(
+        str(
+            yaml.safe_load((m.parent / "config.yaml").read_text())["ablation"]["targets"]["offsets"]
+        )
+        for m in runs
+    )
+    assert offsets == ["[-1, 0, 1]", "[0]"]
