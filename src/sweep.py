@@ -26,7 +26,11 @@ def main(argv: list[str]) -> int:
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     if report:
-        study = load_study(spec)
+        try:
+            study = load_study(spec, create=False)
+        except ValueError as e:
+            print(f"sweep: {e}", file=sys.stderr)
+            return 2
         out = write_report(study, spec)
         print(f"{summary(study)}; report in {out}")
         return 0

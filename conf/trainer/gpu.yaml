@@ -8,3 +8,4 @@ deterministic: warn      # grid_sample's CUDA backward has no deterministic kern
 threads: 8
 vis_every: 1000
 val_every_n_epochs: 1
+strategy: auto

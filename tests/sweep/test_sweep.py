@@ -299,3 +299,24 @@ def test_hydra_multirun_grid_gives_each_job_a_stable_directory(tmp_path):
         for m in runs
     )
     assert offsets == ["[-1, 0, 1]", "[0]"]
+
+
+def test_ctrl_c_requeues_the_running_trial(tmp_path):
+    path = _toy(tmp_path, params={"x": {"type": "categorical", "choices": [1, 2]}})
+    env = _env(tmp_path, 0.5)
+    log = tmp_path / "log"
+    p = _worker(path, env)
+    deadline = time.time() + 120
+    while len(_log_lines(log)) < 1 and time.time() < deadline:
+        time.sleep(0.1)
+    p.send_signal(signal.SIGINT)
+    out = p.communicate(timeout=60)[0]
+    assert p.returncode == 130 and "requeued" in out, out
+    study = optuna.load_study(
+        study_name="toy", storage=open_storage(None, tmp_path / "out" / "sweep" / "toy")
+    )
+    waiting = [t for t in study.trials if t.state.name == "WAITING"]
+    assert len(waiting) == 1 and waiting[0].user_attrs["retry_of"] == 0
+    p = _worker(path, env)
+    assert p.wait(timeout=120) == 0
+    assert sorted(set(_log_lines(log))) == ["1.0", "2.0"]

@@ -38,8 +38,12 @@ def is_original(t: optuna.trial.FrozenTrial) -> bool:
     return "retry_of" not in t.user_attrs and "over_budget" not in t.user_attrs
 
 
-def load_study(spec: SweepSpec) -> optuna.Study:
+def load_study(spec: SweepSpec, create: bool = True) -> optuna.Study:
     storage = open_storage(spec.storage, spec.study_dir)
+    if not create and spec.study_name not in optuna.get_all_study_names(storage):
+        raise ValueError(
+            f"no study '{spec.study_name}' in {spec.storage or spec.study_dir}: run the sweep first"
+        )
     directions = [o.direction for o in spec.objectives]
     study = optuna.create_study(
         study_name=spec.study_name,
