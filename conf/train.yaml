@@ -29,3 +29,4 @@ data:
   max_val_samples: 96
 eval:
   unproj_coarse: 1
+  viewpoints: []         # rig presets to also evaluate on (val split seen from each; Tables 4.2-4.4)

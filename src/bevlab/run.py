@@ -29,15 +29,19 @@ def bev_grid(cfg: DictConfig) -> BEVGrid:
     return BEVGrid(x=g.x, y=g.y, resolution=g.resolution, z=g.z)
 
 
-def build_datamodule(cfg: DictConfig, mode: str) -> SyntheticDataModule:
+def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> SyntheticDataModule:
+    """The dataset's datamodule; with ``rig``, the val split only, seen from that viewpoint."""
     if cfg.dataset.kind != "synthetic":
         raise ValueError(
             f"dataset '{cfg.dataset.name}' (expected at {cfg.dataset.root}): bevlab cannot read the "
             f"real {cfg.dataset.kind} data yet (its adapter is not built); run the same recipe on "
             f"the synthetic twin with dataset=synthetic_{cfg.dataset.kind}"
         )
+    world = OmegaConf.to_container(cfg.dataset.world, resolve=True)
+    if rig is not None:
+        world.update(rig=rig, splits={"val": world["splits"]["val"]})
     return SyntheticDataModule(
-        world=OmegaConf.to_container(cfg.dataset.world, resolve=True),
+        world=world,
         cache_dir=cfg.paths.cache_dir,
         root=cfg.dataset.root,
         mode=mode,
@@ -157,6 +161,20 @@ def flat_metrics(
         f"{prefix}/mIoU_objects": float(iou[obj].mean()) if obj else 0.0,
     }
     out.update({f"{prefix}/IoU/{c}": float(v) for c, v in zip(class_names, iou)})
+    return out
+
+
+def evaluate_viewpoints(cfg: DictConfig, task: BEVTask) -> dict[str, float]:
+    """The model on the val split seen from each rig of ``eval.viewpoints`` (Tables 4.2-4.4:
+    the same towns, another camera mounting): ``viewpoint/<rig>/mIoU``, ... ."""
+    names, objs = list(cfg.dataset.class_names), list(cfg.dataset.object_classes)
+    out = {}
+    for rig in cfg.eval.get("viewpoints") or []:
+        dm = build_datamodule(cfg, "supervised", rig=rig)
+        dm.prepare_data()
+        dm.setup("validate")
+        res = evaluate(cfg, dm, task, "val")
+        out.update(flat_metrics(res["model"], names, objs, f"viewpoint/{rig}"))
     return out
 
 
@@ -298,6 +316,7 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
     metrics = flat_metrics(res.pop("model"), names, objs, "val")
     for k, r in res.items():
         metrics.update(flat_metrics(r, names, objs, f"baseline/{k}"))
+    metrics.update(evaluate_viewpoints(cfg, task))
     metrics.update(timer.summary(task))
     metrics.update(
         {

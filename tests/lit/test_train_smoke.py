@@ -155,3 +155,21 @@ def test_every_experiment_runs_on_smoke(shared, name):
     run.mkdir()
     m = train(_cfg(run, [f"+experiment={name}", _synthetic_twin(name)]), run)
     assert m["step"] == 4
+
+
+def test_viewpoint_evaluation_reports_each_rig(shared):
+    run = shared / "vp"
+    run.mkdir()
+    rigs = ["vssim_default", "vssim_pitch_p10"]
+    cfg = _cfg(
+        run,
+        [
+            "+experiment=vssim_mix",
+            "dataset=synthetic_vssim",
+            f"eval.viewpoints=[{','.join(rigs)}]",
+        ],
+    )
+    m = train(cfg, run)
+    for r in rigs:
+        assert 0.0 <= m[f"viewpoint/{r}/mIoU"] <= 1.0
+    assert m["viewpoint/vssim_default/mIoU"] != m["viewpoint/vssim_pitch_p10/mIoU"]

@@ -1,4 +1,5 @@
 import hashlib
+import json
 import math
 from pathlib import Path
 
@@ -293,3 +294,26 @@ def test_occlusion_rules_behind_a_car():
     assert not strict[r, c] and pon[r, c]
     rc, _ = grid.metric_to_cell(torch.tensor([[10.0, 0.0]]))  # the car's own cell is valid in both
     assert strict[rc[0, 0], rc[0, 1]] and pon[rc[0, 0], rc[0, 1]]
+
+
+def test_a_rig_mix_gives_each_sequence_one_of_its_rigs(tmp_path):
+    mix = ["vssim_default", "vssim_bottom", "vssim_top_left", "vssim_roll_p5"]
+    spec = DatasetSpec.from_dict(
+        {
+            "scheme": "vssim",
+            "rig": mix,
+            "width": 48,
+            "height": 24,
+            "frames": 1,
+            "splits": {"train": {"towns": 2, "sequences_per_town": 2}},
+        }
+    )
+    root = generate(spec, tmp_path / "mix", workers=1, progress=False)
+    rigs = sorted(
+        json.loads(m.read_text())["rig"]["name"] for m in (root / "train").glob("*/meta.json")
+    )
+    assert rigs == sorted(mix), "four sequences, each rig of the mix once"
+    with pytest.raises(ValueError, match="distinct presets"):
+        DatasetSpec.from_dict({"rig": ["vssim_default", "vssim_default"]})
+    with pytest.raises(ValueError, match="unknown rig 'vssim_upside_down'"):
+        DatasetSpec.from_dict({"rig": ["vssim_default", "vssim_upside_down"]})

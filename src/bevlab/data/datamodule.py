@@ -63,19 +63,23 @@ class SyntheticDataModule(L.LightningDataModule):
         generate(self.spec, self.root, workers=self.gen_workers)
 
     def setup(self, stage: str | None = None) -> None:
-        rendbev = self.mode == "rendbev"
-        self.train_set = SyntheticSequences(
-            self.root,
-            "train",
-            self.targets,
-            load_bev=not rendbev,
-            with_targets=rendbev,
-            seed=self.seed,
-        )
-        if not rendbev:
-            self.train_set = self.train_set.select(
-                label_fraction(self.train_set.index, self.fraction, self.fraction_rule, self.seed)
+        """``fit`` (or None) builds the training set; every stage builds val and test."""
+        if stage in (None, "fit"):
+            rendbev = self.mode == "rendbev"
+            self.train_set = SyntheticSequences(
+                self.root,
+                "train",
+                self.targets,
+                load_bev=not rendbev,
+                with_targets=rendbev,
+                seed=self.seed,
             )
+            if not rendbev:
+                self.train_set = self.train_set.select(
+                    label_fraction(
+                        self.train_set.index, self.fraction, self.fraction_rule, self.seed
+                    )
+                )
         self.val_set = self._eval_set("val")
         self.test_set = self._eval_set("test") if "test" in self.spec.splits else self.val_set
 

@@ -39,9 +39,11 @@ class RenderedSequence:
 
 
 def sequence_rig(spec: DatasetSpec, town_seed: int, seq: int) -> CameraRig:
-    """The sequence's rig: the preset, or a random one when ``spec.rig_sampler`` is set."""
+    """The sequence's rig: the preset; of a mix of presets (Tables 4.3/4.4), one per
+    sequence, cycling over the sequences of a split so that the mix is balanced;
+    a random one when ``spec.rig_sampler`` is set."""
     if spec.rig_sampler is None:
-        return spec.camera_rig()
+        return spec.camera_rig(spec.sequence_index(town_seed, seq))
     g = torch.Generator().manual_seed(town_seed * 1000 + seq + 17)
     return spec.rig_sampler.sample(g, spec.width, spec.height)
 

@@ -30,7 +30,7 @@ class SplitSpec:
 @dataclass
 class DatasetSpec:
     scheme: str = "nuscenes"
-    rig: str = "nuscenes_front"
+    rig: str | tuple[str, ...] = "nuscenes_front"  # a preset, or a mix: one per sequence
     width: int = 192
     height: int = 108
     grid_x: tuple[float, float] = (1.0, 33.0)
@@ -75,7 +75,13 @@ class DatasetSpec:
 
     def validate(self) -> None:
         get_scheme(self.scheme)
-        get_rig(self.rig)
+        rigs = self.rig_names()
+        if not rigs or len(set(rigs)) != len(rigs):
+            raise ValueError(
+                f"dataset.world.rig: expected a preset or a list of distinct presets, got {self.rig}"
+            )
+        for r in rigs:
+            get_rig(r)
         self.bev_grid()
         if self.depth_model not in DEPTH_PRESETS:
             raise ValueError(
@@ -110,14 +116,27 @@ class DatasetSpec:
             z=tuple(self.grid_z),
         )
 
-    def camera_rig(self) -> CameraRig:
-        return get_rig(self.rig, self.width, self.height)
+    def rig_names(self) -> tuple[str, ...]:
+        return (self.rig,) if isinstance(self.rig, str) else tuple(self.rig)
+
+    def camera_rig(self, index: int = 0) -> CameraRig:
+        """The rig preset (of a mix: the ``index``-th, cyclically) at the spec's size."""
+        rigs = self.rig_names()
+        return get_rig(rigs[index % len(rigs)], self.width, self.height)
 
     def depth_errors(self) -> DepthErrorConfig:
         return DEPTH_PRESETS[self.depth_model]
 
     def town_seed(self, split: str, town: int) -> int:
         return self.seed * 100_000 + SPLIT_SEED_OFFSET[split] + town
+
+    def sequence_index(self, town_seed: int, seq: int) -> int:
+        """Position of sequence ``seq`` of the town with ``town_seed`` within its split
+        (town-major, as in ``sequence_ids``)."""
+        local = town_seed - self.seed * 100_000
+        split = max((o, n) for n, o in SPLIT_SEED_OFFSET.items() if o <= local)[1]
+        spt = self.splits[split].sequences_per_town if split in self.splits else 1
+        return (local - SPLIT_SEED_OFFSET[split]) * spt + seq
 
     def sequence_ids(self, split: str) -> list[tuple[int, int, str]]:
         """(town index, sequence index, sequence id) of every sequence of a split."""
