@@ -9,6 +9,7 @@ from pathlib import Path
 import lightning as L
 import torch
 from hydra.utils import instantiate
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.table import Table
@@ -18,6 +19,7 @@ from bevlab.data.datamodule import SyntheticDataModule
 from bevlab.data.encodings import atomic_write_bytes
 from bevlab.geometry import BEVGrid
 from bevlab.lit.callbacks import StepTimer, Visualiser
+from bevlab.lit.checkpointing import AtomicCheckpointIO, SaveOnInterrupt
 from bevlab.lit.task import BEVTask
 from bevlab.losses import count_multiclass, count_multilabel
 from bevlab.metrics import MaskedIoU
@@ -283,6 +285,11 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
             save_top_k=0,
             every_n_train_steps=cfg.trainer.ckpt_every,
         ),
+        # and at every epoch end, which is also where a max_steps stop lands
+        L.pytorch.callbacks.ModelCheckpoint(
+            dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_epochs=1
+        ),
+        SaveOnInterrupt(ckpt_dir / "last.ckpt"),
         timer,
         Visualiser(str(run_dir), cfg.trainer.get("vis_every", 0)),
         *(callbacks or []),
@@ -308,9 +315,13 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
         log_every_n_steps=10,
         deterministic=cfg.trainer.deterministic,
         enable_model_summary=False,
+        plugins=[AtomicCheckpointIO()],
     )
     last = ckpt_dir / "last.ckpt"
-    trainer.fit(task, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
+    try:
+        trainer.fit(task, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
+    except SIGTERMException:
+        raise SystemExit(143) from None  # checkpoint saved by SaveOnInterrupt
     res = evaluate(cfg, dm, task, "val")
     names, objs = list(cfg.dataset.class_names), list(cfg.dataset.object_classes)
     metrics = flat_metrics(res.pop("model"), names, objs, "val")

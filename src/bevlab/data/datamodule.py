@@ -14,6 +14,7 @@ import lightning as L
 import torch
 from torch.utils.data import DataLoader
 
+from bevlab.data.sampler import EpochShuffleSampler
 from bevlab.data.synthetic import SyntheticSequences, TargetConfig, label_fraction
 from bevlab.world.generate import cache_root, generate
 from bevlab.world.spec import DatasetSpec
@@ -96,12 +97,11 @@ class SyntheticDataModule(L.LightningDataModule):
         return DataLoader(
             ds,
             batch_size=self.batch_size,
-            shuffle=shuffle,
+            sampler=EpochShuffleSampler(len(ds), self.seed) if shuffle else None,
             num_workers=self.num_workers,
             collate_fn=collate,
             persistent_workers=self.num_workers > 0,
             drop_last=shuffle,
-            generator=torch.Generator().manual_seed(self.seed) if shuffle else None,
         )
 
     def train_dataloader(self) -> DataLoader:

@@ -9,6 +9,7 @@ weighted terms; validation accumulates masked IoU over the whole split.
 from __future__ import annotations
 
 import math
+import random
 import time
 
 import lightning as L
@@ -63,6 +64,16 @@ class BEVTask(L.LightningModule):
                 f"{path}: checkpoint does not match the model config: missing {missing[:5]}, "
                 f"unexpected {unexpected[:5]}"
             )
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        """Random states travel with the checkpoint, so a resumed run draws what an
+        uninterrupted one would (e.g. the volumetric renderer's jitter)."""
+        checkpoint["rng"] = {"torch": torch.get_rng_state(), "python": random.getstate()}
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        if "rng" in checkpoint:
+            torch.set_rng_state(checkpoint["rng"]["torch"])
+            random.setstate(checkpoint["rng"]["python"])
 
     def forward(self, batch: dict) -> torch.Tensor:
         return self.model(batch["image"], batch["K"], batch["T_bev_cam"])

@@ -1,0 +1,114 @@
+"""Interrupted training: SIGKILL and SIGTERM mid-run, then the same command resumes; a
+process killed while writing metrics.json never leaves a torn file."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[2]
+STEPS = 24  # smoke: 8 training samples, batch 2 -> 4 steps an epoch
+
+
+def _cmd(tmp_path, out):
+    return [
+        sys.executable,
+        str(ROOT / "src" / "train.py"),
+        "profile=smoke",
+        f"trainer.max_steps={STEPS}",
+        "trainer.ckpt_every=4",
+        f"paths.output_dir={out}",
+        f"paths.cache_dir={tmp_path}/cache",
+    ]
+
+
+def _run_dir(out):
+    return out / "train" / "rendbev"
+
+
+def _ckpt_step(out):
+    ck = list(_run_dir(out).glob("*/checkpoints/last.ckpt"))
+    if not ck:
+        return -1
+    try:
+        return torch.load(ck[0], weights_only=True, map_location="cpu")["global_step"]
+    except Exception:
+        return -1
+
+
+def _start_and_wait_for_checkpoint(tmp_path, out, min_step=4):
+    p = subprocess.Popen(
+        _cmd(tmp_path, out), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    deadline = time.time() + 300
+    while _ckpt_step(out) < min_step and p.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    assert p.poll() is None, "training finished before it could be interrupted"
+    return p
+
+
+def _metrics(out):
+    return json.loads(next(_run_dir(out).glob("*/metrics.json")).read_text())
+
+
+def test_sigkill_then_rerun_continues_and_matches_an_uninterrupted_run(tmp_path):
+    ref = tmp_path / "ref"
+    r = subprocess.run(_cmd(tmp_path, ref), cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = tmp_path / "killed"
+    p = _start_and_wait_for_checkpoint(tmp_path, out)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    resumed_from = _ckpt_step(out)
+    assert 4 <= resumed_from < STEPS and resumed_from % 4 == 0
+    r = subprocess.run(_cmd(tmp_path, out), cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert f"Restoring states from the checkpoint path" in r.stdout + r.stderr
+    a, b = _metrics(ref), _metrics(out)
+    assert b["step"] == STEPS
+    for k in ("val/mIoU", "val/IoU/drivable_area", "val/IoU/car"):
+        assert a[k] == b[k], f"{k}: uninterrupted {a[k]} vs resumed {b[k]}"
+
+
+def test_sigterm_saves_a_checkpoint_and_exits_143(tmp_path):
+    out = tmp_path / "term"
+    p = _start_and_wait_for_checkpoint(tmp_path, out)
+    p.send_signal(signal.SIGTERM)
+    stdout = p.communicate(timeout=120)[0]
+    assert p.returncode == 143, stdout[-2000:]
+    assert "SIGTERM at step" in stdout and "rerun the same command" in stdout
+    step = int(stdout.split("SIGTERM at step ")[1].split(":")[0])
+    assert _ckpt_step(out) == step >= 4
+    r = subprocess.run(_cmd(tmp_path, out), cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0 and _metrics(out)["step"] == STEPS
+
+
+WRITER = """
+import sys
+from pathlib import Path
+from bevlab.run import write_json
+path = Path(sys.argv[1])
+big = {f"k{i}": [float(j) for j in range(200)] for i in range(2000)}
+print("ready", flush=True)
+while True:
+    write_json(path, big)
+"""
+
+
+def test_a_process_killed_while_writing_metrics_leaves_no_torn_file(tmp_path):
+    path = tmp_path / "metrics.json"
+    for i in range(8):
+        p = subprocess.Popen(
+            [sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE, text=True
+        )
+        assert p.stdout.readline().strip() == "ready"
+        time.sleep(0.2 + 0.07 * i)
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait()
+        if path.exists():
+            assert len(json.loads(path.read_text())) == 2000
