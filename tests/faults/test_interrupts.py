@@ -68,7 +68,7 @@ def test_sigkill_then_rerun_continues_and_matches_an_uninterrupted_run(tmp_path)
     assert 4 <= resumed_from < STEPS and resumed_from % 4 == 0
     r = subprocess.run(_cmd(tmp_path, out), cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert f"Restoring states from the checkpoint path" in r.stdout + r.stderr
+    assert "Restoring states from the checkpoint path" in r.stdout + r.stderr
     a, b = _metrics(ref), _metrics(out)
     assert b["step"] == STEPS
     for k in ("val/mIoU", "val/IoU/drivable_area", "val/IoU/car"):
