@@ -22,5 +22,6 @@ data:
   num_workers: 1
   gen_workers: 2
   max_val_samples: null
+  on_error: stop
 eval:
   unproj_coarse: 1

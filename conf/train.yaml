@@ -27,6 +27,7 @@ data:
   num_workers: 1
   gen_workers: 2
   max_val_samples: 96
+  on_error: stop         # stop | skip: a sample with a missing or bad file is skipped and listed
 eval:
   unproj_coarse: 1
   viewpoints: []         # rig presets to also evaluate on (val split seen from each; Tables 4.2-4.4)

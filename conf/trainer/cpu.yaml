@@ -9,3 +9,4 @@ threads: 2
 vis_every: 100
 val_every_n_epochs: 0   # validation during fit (logs val/mIoU; sweeps prune on it); 0 = only after fit
 strategy: auto
+on_nonfinite: stop       # stop | skip (skip the batch, count it in metrics.json)

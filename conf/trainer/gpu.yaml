@@ -9,3 +9,4 @@ threads: 8
 vis_every: 1000
 val_every_n_epochs: 1
 strategy: auto
+on_nonfinite: stop       # stop | skip (skip the batch, count it in metrics.json)

@@ -15,8 +15,9 @@ from rich.console import Console
 from rich.table import Table
 
 from bevlab.config import overrides_hash
-from bevlab.data.datamodule import SyntheticDataModule
+from bevlab.data.datamodule import SyntheticDataModule, report_skipped
 from bevlab.data.encodings import atomic_write_bytes
+from bevlab.data.synthetic import TargetConfig
 from bevlab.geometry import BEVGrid
 from bevlab.lit.callbacks import StepTimer, Visualiser
 from bevlab.lit.checkpointing import AtomicCheckpointIO, SaveOnInterrupt
@@ -54,7 +55,39 @@ def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> Synt
         gen_workers=cfg.data.gen_workers,
         seed=cfg.seed,
         max_val_samples=cfg.data.max_val_samples,
+        on_error=cfg.data.get("on_error", "stop"),
     )
+
+
+def check_job(cfg: DictConfig) -> None:
+    """Fail before any work (no dataset generated, no model built) on impossible values,
+    naming the config key and what was expected."""
+    if cfg.mode not in ("rendbev", "supervised", "finetune"):
+        raise ValueError(f"mode: expected rendbev, supervised or finetune, got '{cfg.mode}'")
+    bev_grid(cfg)
+    TargetConfig(**OmegaConf.to_container(cfg.ablation.targets, resolve=True))
+    if not 0.0 < cfg.ablation.label_fraction <= 1.0:
+        raise ValueError(
+            f"ablation.label_fraction: expected a value in (0, 1], got {cfg.ablation.label_fraction}"
+        )
+    names = list(cfg.dataset.class_names)
+    for c in cfg.dataset.object_classes:
+        if c not in names:
+            raise ValueError(
+                f"dataset.object_classes: unknown class '{c}'; expected one of {names}"
+            )
+    for key, allowed in (
+        ("data.on_error", ("stop", "skip")),
+        ("trainer.on_nonfinite", ("stop", "skip")),
+    ):
+        value = OmegaConf.select(cfg, key, default="stop")
+        if value not in allowed:
+            raise ValueError(f"{key}: expected one of {allowed}, got '{value}'")
+    grid, C = bev_grid(cfg), len(names)
+    for name, t in cfg.loss.terms.items():
+        instantiate(t.term, _partial_=True)(num_classes=C)
+    if cfg.mode == "rendbev":
+        instantiate(cfg.renderer, _partial_=True)(grid=grid, multilabel=cfg.dataset.multilabel)
 
 
 def build_task(cfg: DictConfig, mode: str, init_ckpt: str | None = None) -> BEVTask:
@@ -85,6 +118,7 @@ def build_task(cfg: DictConfig, mode: str, init_ckpt: str | None = None) -> BEVT
         weight_decay=cfg.optim.weight_decay,
         max_steps=cfg.trainer.max_steps,
         init_ckpt=init_ckpt,
+        on_nonfinite=cfg.trainer.get("on_nonfinite", "stop"),
     )
 
 
@@ -98,6 +132,8 @@ def estimate_class_weights(
     pos = neg = counts = None
     for i in idx:
         s = ds[i]
+        if "skipped" in s:
+            continue
         t, v = (
             (s["tgt_semantics"], s["tgt_valid"])
             if task.mode == "rendbev"
@@ -137,7 +173,11 @@ def evaluate(
         task.eval()
         meters["model"] = MaskedIoU(C, ml)
     loader = dm.val_dataloader() if split == "val" else dm.test_dataloader()
+    skipped: list[str] = []
     for batch in loader:
+        skipped.extend(batch["skipped"])
+        if not batch["meta"]:
+            continue
         pv, pv_valid = batch["tgt_semantics"][:, 0], batch["tgt_valid"][:, 0]
         preds = {
             "IPM": methods["IPM"](pv, pv_valid, batch["K"], batch["T_bev_cam"]),
@@ -149,6 +189,7 @@ def evaluate(
             preds["model"] = task.model(batch["image"], batch["K"], batch["T_bev_cam"])
         for k, p in preds.items():
             meters[k].update(p, batch["bev_target"], batch["bev_valid"])
+    report_skipped(skipped, f"{split} evaluation")
     return {k: m.compute() for k, m in meters.items()}
 
 
@@ -204,7 +245,10 @@ def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict
 
     ``callbacks`` (e.g. a pruning callback) join the trainer of the job, or of the last stage."""
     if not cfg.get("stages"):
+        check_job(cfg)
         return train_stage(cfg, run_dir, callbacks)
+    for overrides in cfg.stages.values():
+        check_job(stage_config(cfg, overrides))
     build_datamodule(cfg, "rendbev")  # fails early on an unavailable dataset
     ckpt = cfg.get("pretrained_ckpt")
     metrics: dict = {}
@@ -334,6 +378,7 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
             "step": int(trainer.global_step),
             "epoch": int(trainer.current_epoch),
             "wall_time_s": round(time.time() - t_start, 1),
+            "nonfinite_skipped": task.nonfinite_skipped,
             "class_weights": weights,
         }
     )

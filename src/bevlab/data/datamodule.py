@@ -21,10 +21,21 @@ from bevlab.world.spec import DatasetSpec
 
 
 def collate(samples: list[dict]) -> dict:
-    """Stack tensors; ``meta`` becomes a list of dicts."""
-    out = {k: torch.stack([s[k] for s in samples]) for k in samples[0] if k != "meta"}
-    out["meta"] = [s["meta"] for s in samples]
+    """Stack tensors; ``meta`` becomes a list of dicts; skipped samples (bad files, with
+    ``data.on_error=skip``) are dropped and their messages listed under ``skipped``. A
+    batch of skipped samples only has ``meta == []``."""
+    good = [s for s in samples if "skipped" not in s]
+    out = {k: torch.stack([s[k] for s in good]) for k in (good[0] if good else {}) if k != "meta"}
+    out["meta"] = [s["meta"] for s in good]
+    out["skipped"] = [s["skipped"] for s in samples if "skipped" in s]
     return out
+
+
+def report_skipped(messages: list[str], where: str) -> None:
+    """Print the bad samples skipped in an epoch or an evaluation, each file once."""
+    if messages:
+        lines = "\n  ".join(sorted(set(messages)))
+        print(f"{where}: skipped {len(messages)} bad sample(s) (data.on_error=skip):\n  {lines}")
 
 
 class SyntheticDataModule(L.LightningDataModule):
@@ -42,6 +53,7 @@ class SyntheticDataModule(L.LightningDataModule):
         gen_workers: int = 2,
         seed: int = 0,
         max_val_samples: int | None = None,
+        on_error: str = "stop",
     ):
         super().__init__()
         if mode not in ("rendbev", "supervised", "finetune"):
@@ -58,7 +70,7 @@ class SyntheticDataModule(L.LightningDataModule):
             )
         self.fraction, self.fraction_rule = label_fraction, fraction_rule
         self.batch_size, self.num_workers, self.gen_workers = batch_size, num_workers, gen_workers
-        self.seed, self.max_val_samples = seed, max_val_samples
+        self.seed, self.max_val_samples, self.on_error = seed, max_val_samples, on_error
 
     def prepare_data(self) -> None:
         generate(self.spec, self.root, workers=self.gen_workers)
@@ -74,6 +86,7 @@ class SyntheticDataModule(L.LightningDataModule):
                 load_bev=not rendbev,
                 with_targets=rendbev,
                 seed=self.seed,
+                on_error=self.on_error,
             )
             if not rendbev:
                 self.train_set = self.train_set.select(
@@ -86,7 +99,12 @@ class SyntheticDataModule(L.LightningDataModule):
 
     def _eval_set(self, split: str) -> SyntheticSequences:
         ds = SyntheticSequences(
-            self.root, split, TargetConfig(offsets=(0,)), load_bev=True, with_targets=True
+            self.root,
+            split,
+            TargetConfig(offsets=(0,)),
+            load_bev=True,
+            with_targets=True,
+            on_error=self.on_error,
         )
         if self.max_val_samples and len(ds) > self.max_val_samples:
             step = len(ds) / self.max_val_samples

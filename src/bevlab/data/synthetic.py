@@ -65,8 +65,11 @@ class SyntheticSequences(Dataset):
     load_bev: bool = True
     with_targets: bool = True
     seed: int = 0
+    on_error: str = "stop"  # stop | skip: a bad sample becomes {"skipped": message}
 
     def __post_init__(self) -> None:
+        if self.on_error not in ("stop", "skip"):
+            raise ValueError(f"data.on_error: expected stop or skip, got '{self.on_error}'")
         self.root = Path(self.root)
         split_dir = self.root / self.split
         metas = sorted(split_dir.glob("*/meta.json"))
@@ -78,7 +81,10 @@ class SyntheticSequences(Dataset):
         self.meta = {}
         self.index: list[tuple[str, int]] = []
         for m in metas:
-            meta = json.loads(m.read_text())
+            try:
+                meta = json.loads(m.read_text())
+            except (OSError, ValueError) as e:
+                raise ValueError(f"{m}: unreadable sequence metadata ({e})") from None
             self.meta[meta["seq_id"]] = meta
             self.index += [(meta["seq_id"], k) for k in range(len(meta["frames"]))]
         first = next(iter(self.meta.values()))
@@ -111,6 +117,16 @@ class SyntheticSequences(Dataset):
         return self._pv_lut[ids], valid
 
     def __getitem__(self, i: int) -> dict:
+        """One sample; with ``on_error='skip'``, a sample whose files are missing or bad
+        becomes ``{"skipped": "<file>: <problem>"}`` (``collate`` drops it)."""
+        if self.on_error == "stop":
+            return self._load(i)
+        try:
+            return self._load(i)
+        except (OSError, ValueError) as e:
+            return {"skipped": str(e)}
+
+    def _load(self, i: int) -> dict:
         seq_id, t = self.index[i]
         meta = self.meta[seq_id]
         K = torch.tensor(meta["K"])
@@ -125,10 +141,14 @@ class SyntheticSequences(Dataset):
                 f"{self._path(seq_id, 'rgb', t)}: image is {W}x{H} but its K is for "
                 f"{meta['rig']['width']}x{meta['rig']['height']}"
             )
-        if not torch.isfinite(T_world).all():
-            raise ValueError(
-                f"{self.root / self.split / seq_id / 'meta.json'}: a pose T_world_cam contains NaN/inf"
-            )
+        n = len(meta["frames"])
+        tgt = [min(max(t + o, 0), n - 1) for o in self.targets.offsets]
+        for k in {t, *tgt} if self.with_targets else {t}:
+            if not torch.isfinite(T_world[k]).all():
+                raise ValueError(
+                    f"{self.root / self.split / seq_id / 'meta.json'}: frame {k}: pose "
+                    f"T_world_cam contains NaN/inf"
+                )
         out = {
             "image": rgb,
             "K": K,
@@ -137,8 +157,6 @@ class SyntheticSequences(Dataset):
         }
         if self.with_targets:
             g = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
-            n = len(meta["frames"])
-            tgt = [min(max(t + o, 0), n - 1) for o in self.targets.offsets]
             depth_dir = "depth" if self.targets.depth_source == "gt" else "depth_pred"
             pv_dir = "semantics" if self.targets.pv_source == "gt" else "pseudo"
             depths, sems, valids = [], [], []

@@ -70,7 +70,7 @@ class Visualiser(L.Callback):
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
         step = trainer.global_step
-        if self.every <= 0 or step % self.every:
+        if self.every <= 0 or step % self.every or not batch["meta"]:
             return
         with torch.no_grad():
             bev = pl_module(batch)[:1]

@@ -16,6 +16,7 @@ import lightning as L
 import torch
 from torch import nn
 
+from bevlab.data.datamodule import report_skipped
 from bevlab.metrics import MaskedIoU
 
 
@@ -34,8 +35,13 @@ class BEVTask(L.LightningModule):
         weight_decay: float = 1e-4,
         max_steps: int = 1000,
         init_ckpt: str | None = None,
+        on_nonfinite: str = "stop",
     ):
         super().__init__()
+        if on_nonfinite not in ("stop", "skip"):
+            raise ValueError(f"trainer.on_nonfinite: expected stop or skip, got '{on_nonfinite}'")
+        self.on_nonfinite, self.nonfinite_skipped = on_nonfinite, 0
+        self.skipped_samples: list[str] = []
         if mode not in ("rendbev", "supervised", "finetune"):
             raise ValueError(f"mode: expected rendbev, supervised or finetune, got '{mode}'")
         if mode == "rendbev" and renderer is None:
@@ -58,12 +64,21 @@ class BEVTask(L.LightningModule):
     def load_model_weights(self, path: str) -> None:
         state = torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
         model_state = {k[len("model.") :]: v for k, v in state.items() if k.startswith("model.")}
-        missing, unexpected = self.model.load_state_dict(model_state, strict=False)
-        if missing or unexpected:
+        own = self.model.state_dict()
+        missing = [k for k in own if k not in model_state]
+        unexpected = [k for k in model_state if k not in own]
+        shapes = [
+            f"{k} {tuple(model_state[k].shape)} vs {tuple(v.shape)}"
+            for k, v in own.items()
+            if k in model_state and model_state[k].shape != v.shape
+        ]
+        if missing or unexpected or shapes:
             raise ValueError(
                 f"{path}: checkpoint does not match the model config: missing {missing[:5]}, "
-                f"unexpected {unexpected[:5]}"
+                f"unexpected {unexpected[:5]}, shape (checkpoint vs model) {shapes[:5]}"
+                f" ({len(missing)} missing, {len(unexpected)} unexpected, {len(shapes)} shapes)"
             )
+        self.model.load_state_dict(model_state)
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         """Random states travel with the checkpoint, so a resumed run draws what an
@@ -103,21 +118,37 @@ class BEVTask(L.LightningModule):
         self.timing["n"] += 1
         return out
 
-    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor | None:
+        """The weighted sum of the loss terms. A non-finite term stops the run (the last
+        checkpoint is kept) or, with ``on_nonfinite='skip'``, skips the batch (no
+        optimiser step) and counts it. Samples dropped for bad files are collected in
+        ``skipped_samples`` (printed at each epoch end)."""
+        self.skipped_samples.extend(batch.get("skipped", []))
+        if not batch["meta"]:
+            return None
         terms = self._losses(batch)
         for name, value in terms.items():
             if not torch.isfinite(value):
                 ids = [f"{m['seq_id']}:{m['frame']}" for m in batch["meta"]]
-                raise FloatingPointError(
-                    f"step {self.global_step}: loss term '{name}' is {value.item()} "
-                    f"for batch {ids[:8]}"
-                )
+                msg = f"step {self.global_step}: loss term '{name}' is {value.item()} for batch {ids[:8]}"
+                if self.on_nonfinite == "stop":
+                    raise FloatingPointError(msg)
+                self.nonfinite_skipped += 1
+                print(f"skipped: {msg} ({self.nonfinite_skipped} so far)", flush=True)
+                return None
+        for name, value in terms.items():
             self.log(f"train/{name}", value, prog_bar=False, batch_size=len(batch["meta"]))
         loss = sum(self.loss_weights.get(n, 1.0) * v for n, v in terms.items())
         self.log("train/loss", loss, prog_bar=True, batch_size=len(batch["meta"]))
         return loss
 
+    def on_train_epoch_end(self) -> None:
+        report_skipped(self.skipped_samples, f"epoch {self.current_epoch}")
+        self.skipped_samples = []
+
     def validation_step(self, batch: dict, batch_idx: int) -> None:
+        if not batch["meta"]:
+            return
         self.val_iou.update(self(batch), batch["bev_target"], batch["bev_valid"])
 
     def on_validation_epoch_end(self) -> None:

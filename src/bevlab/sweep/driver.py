@@ -193,10 +193,15 @@ def run_sweep(spec: SweepSpec) -> optuna.Study:
             continue
         try:
             study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=True)
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, SystemExit):
+            # Ctrl-C (Optuna fails the trial), or SIGTERM / Lightning's exit on Ctrl-C
+            # inside a training trial (a SystemExit: the trial is still running)
             n = current.get("number")
             if n is not None:
                 t = study.trials[n]
+                if t.state == TrialState.RUNNING:
+                    study.tell(n, state=TrialState.FAIL)
+                    t = study.trials[n]
                 if t.state == TrialState.FAIL and "over_budget" not in t.user_attrs:
                     study.enqueue_trial(
                         t.params, user_attrs={"retry_of": n, "retry_reason": "interrupted"}

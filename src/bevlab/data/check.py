@@ -1,0 +1,99 @@
+"""Scan a dataset on disk and report every problem at once:
+``python -m bevlab.data.check [dataset=...] [profile=...] [root=<folder>]``.
+
+Checks each sequence's ``meta.json`` (readable, finite poses, K and image size agree) and
+every frame file (present, readable, the size of the image; depth non-negative; PV ids
+within the scheme; BEV labels within the classes). Exit code 1 when problems were found.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from bevlab.data.encodings import read_png
+from bevlab.world.schemes import IGNORE, get_scheme
+
+FOLDERS = ("rgb", "depth", "depth_pred", "semantics", "pseudo", "bev")
+
+
+def check_sequence(seq_dir: Path) -> list[str]:
+    """Problems of one sequence folder, each as ``<file>: <what is wrong>``."""
+    meta_path = seq_dir / "meta.json"
+    try:
+        meta = json.loads(meta_path.read_text())
+        W, H = meta["rig"]["width"], meta["rig"]["height"]
+        frames = meta["frames"]
+        scheme = get_scheme(meta["scheme"])
+    except (OSError, ValueError, KeyError) as e:
+        return [f"{meta_path}: unreadable or incomplete metadata ({type(e).__name__}: {e})"]
+    problems = []
+    K = np.asarray(meta.get("K"), dtype=float)
+    if K.shape != (3, 3) or not np.isfinite(K).all():
+        problems.append(f"{meta_path}: K is not a finite 3x3 matrix")
+    for k, f in enumerate(frames):
+        T = np.asarray(f.get("T_world_cam"), dtype=float)
+        if T.shape != (4, 4) or not np.isfinite(T).all():
+            problems.append(f"{meta_path}: frame {k}: T_world_cam is not a finite 4x4 matrix")
+    C = len(meta["bev_classes"])
+    n_pv = len(scheme.pv_classes)
+    for k in range(len(frames)):
+        for folder in FOLDERS:
+            path = seq_dir / folder / f"{k:06d}.png"
+            try:
+                a = read_png(path)
+            except OSError as e:  # missing files included (FileNotFoundError)
+                problems.append(str(e))
+                continue
+            if folder != "bev" and a.shape[:2] != (H, W):
+                problems.append(f"{path}: size {a.shape[1]}x{a.shape[0]}, K is for {W}x{H}")
+            elif folder in ("semantics", "pseudo") and (a[a != IGNORE] >= n_pv).any():
+                problems.append(f"{path}: PV ids beyond the {n_pv} classes of '{scheme.name}'")
+            elif folder == "bev" and meta["multilabel"] and (a.astype(np.int64) >> (C + 1)).any():
+                problems.append(f"{path}: label bits beyond the {C} classes and the invalid bit")
+            elif folder == "bev" and not meta["multilabel"] and ((a >= C) & (a != IGNORE)).any():
+                problems.append(f"{path}: label ids beyond 0..{C - 1} and {IGNORE}")
+    return problems
+
+
+def check_dataset(root: Path) -> tuple[int, list[str]]:
+    """(number of sequences scanned, problems) over every split folder under ``root``."""
+    seqs = sorted(p for p in Path(root).glob("*/*") if p.is_dir())
+    if not seqs:
+        return 0, [f"{root}: no sequences (expected <split>/<seq_id>/ folders)"]
+    problems: list[str] = []
+    for s in seqs:
+        problems += check_sequence(s)
+    return len(seqs), problems
+
+
+def main(argv: list[str]) -> int:
+    root = next((a.split("=", 1)[1] for a in argv if a.startswith("root=")), None)
+    if root is None:
+        from hydra import compose, initialize_config_dir
+        from omegaconf import OmegaConf
+
+        from bevlab.config import CONF_DIR, register_resolvers
+        from bevlab.world.generate import cache_root
+        from bevlab.world.spec import DatasetSpec
+
+        register_resolvers()
+        with initialize_config_dir(version_base="1.3", config_dir=str(CONF_DIR)):
+            cfg = compose("train", overrides=argv)
+        if cfg.dataset.kind != "synthetic":
+            print(f"check: dataset '{cfg.dataset.name}': only the synthetic format is read yet")
+            return 2
+        spec = DatasetSpec.from_dict(OmegaConf.to_container(cfg.dataset.world, resolve=True))
+        root = cfg.dataset.root or cache_root(cfg.paths.cache_dir, spec)
+    n, problems = check_dataset(Path(root))
+    for p in problems:
+        print(p)
+    print(f"check: {n} sequences in {root}: {len(problems)} problem(s)")
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,109 @@
+"""Impossible config values fail before any work, naming the key and what was expected;
+a non-finite loss stops with step, term and batch ids, or is skipped and counted."""
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from bevlab.config import CONF_DIR, register_resolvers
+from bevlab.run import train
+
+register_resolvers()
+
+
+def _cfg(tmp, *overrides):
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONF_DIR)):
+        return compose(
+            "train",
+            overrides=[
+                "profile=smoke",
+                f"paths.output_dir={tmp}/out",
+                f"paths.cache_dir={tmp}/cache",
+                *overrides,
+            ],
+        )
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["renderer=volumetric_step", "renderer.near=5", "renderer.far=2"], "far > near"),
+        (["dataset.grid.resolution=0"], "resolution"),
+        (["dataset.grid.resolution=-0.5"], "resolution"),
+        (["ablation.targets.offsets=[]"], "ablation.offsets: expected a non-empty list"),
+        (["ablation.targets.offsets=[0,1,1]"], "duplicate offsets"),
+        (
+            ["mode=supervised", "ablation.label_fraction=0"],
+            r"label_fraction: expected a value in \(0, 1\]",
+        ),
+        (["mode=supervised", "ablation.label_fraction=1.5"], "label_fraction"),
+        (
+            ["dataset=synthetic_kitti360", "loss.terms.ce.term.class_weights=[1.0,2.0]"],
+            "loss.class_weights: expected 8 weights, got 2",
+        ),
+        (
+            ["dataset.object_classes=[car,hovercraft]"],
+            "dataset.object_classes: unknown class 'hovercraft'",
+        ),
+        (["mode=teleport"], "mode: expected rendbev, supervised or finetune"),
+        (["trainer.on_nonfinite=ignore"], "on_nonfinite"),
+        (["data.on_error=ignore"], "on_error"),
+    ],
+)
+def test_bad_config_fails_before_any_work(tmp_path, overrides, message):
+    cfg = _cfg(tmp_path, *overrides)
+    with pytest.raises(ValueError, match=message):
+        train(cfg, tmp_path)
+    assert not (tmp_path / "checkpoints").exists(), "work started before the config was checked"
+    assert not (tmp_path / "cache").exists(), (
+        "the dataset was generated before the config was checked"
+    )
+
+
+def test_checkpoint_of_another_model_lists_the_mismatch(tmp_path):
+    run = tmp_path / "a"
+    run.mkdir()
+    train(_cfg(tmp_path), run)
+    ck = run / "checkpoints" / "last.ckpt"
+    with pytest.raises(ValueError, match="does not match the model config: missing"):
+        train(
+            _cfg(tmp_path, "mode=finetune", f"init_ckpt={ck}", "model.bev_width=8"), tmp_path / "b"
+        )
+
+
+def _nan_after(n):
+    calls = {"n": 0}
+    from bevlab.losses import BalancedBCE
+
+    orig = BalancedBCE.forward
+
+    def forward(self, *a, **k):
+        calls["n"] += 1
+        out = orig(self, *a, **k)
+        return out * float("nan") if calls["n"] == n else out
+
+    return forward
+
+
+def test_nonfinite_loss_stops_naming_step_term_and_batch(tmp_path, monkeypatch):
+    from bevlab.losses import BalancedBCE
+
+    monkeypatch.setattr(BalancedBCE, "forward", _nan_after(4))
+    run = tmp_path / "r"
+    run.mkdir()
+    with pytest.raises(
+        FloatingPointError, match=r"step 3: loss term 'bce' is nan for batch \['train_"
+    ):
+        train(_cfg(tmp_path, "trainer.max_steps=6"), run)
+    # the last good checkpoint (step 2) is kept
+    assert torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)["global_step"] == 2
+
+
+def test_nonfinite_loss_skip_counts_it(tmp_path, monkeypatch):
+    from bevlab.losses import BalancedBCE
+
+    monkeypatch.setattr(BalancedBCE, "forward", _nan_after(4))
+    run = tmp_path / "s"
+    run.mkdir()
+    m = train(_cfg(tmp_path, "trainer.on_nonfinite=skip"), run)
+    assert m["nonfinite_skipped"] == 1 and m["step"] == 4

@@ -1,0 +1,141 @@
+"""Bad data: each broken file stops with an error naming it, or is skipped and listed
+with data.on_error=skip; the check command reports every problem at once."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+from bevlab.config import CONF_DIR, register_resolvers
+from bevlab.data.check import check_dataset
+from bevlab.data.datamodule import collate
+from bevlab.data.encodings import write_png
+from bevlab.data.synthetic import SyntheticSequences, TargetConfig
+from bevlab.run import build_datamodule, train
+
+ROOT = Path(__file__).resolve().parents[2]
+register_resolvers()
+
+
+def _cfg(tmp, *overrides):
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONF_DIR)):
+        return compose(
+            "train",
+            overrides=[
+                "profile=smoke",
+                f"paths.output_dir={tmp}/out",
+                f"paths.cache_dir={tmp}/cache",
+                *overrides,
+            ],
+        )
+
+
+@pytest.fixture(scope="module")
+def clean(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("bad")
+    dm = build_datamodule(_cfg(tmp), "rendbev")
+    dm.prepare_data()
+    return dm.root
+
+
+def _seq(root):
+    return sorted((root / "train").glob("*/meta.json"))[0].parent
+
+
+def _truncate(root):
+    f = _seq(root) / "rgb" / "000001.png"
+    f.write_bytes(f.read_bytes()[:60])
+    return f, "unreadable or truncated"
+
+
+def _missing_depth(root):
+    f = _seq(root) / "depth_pred" / "000001.png"
+    f.unlink()
+    return f, "file is missing"
+
+
+def _nan_pose(root):
+    f = _seq(root) / "meta.json"
+    meta = json.loads(f.read_text())
+    meta["frames"][1]["T_world_cam"][0][3] = float("nan")
+    f.write_text(json.dumps(meta))
+    return f, "NaN"
+
+
+def _wrong_size(root):
+    f = _seq(root) / "rgb" / "000001.png"
+    write_png(f, np.zeros((10, 12, 3), np.uint8))
+    return f, "image is 12x10 but its K is for"
+
+
+def _bad_bits(root):
+    f = _seq(root) / "bev" / "000001.png"
+    write_png(f, np.full((64, 64), 1 << 15, np.uint16))
+    return f, "label bits beyond"
+
+
+CASES = [_truncate, _missing_depth, _nan_pose, _wrong_size, _bad_bits]
+
+
+def _corrupt(clean, tmp_path, case):
+    root = tmp_path / "data"
+    shutil.copytree(clean, root)
+    f, msg = case(root)
+    return root, f, msg
+
+
+def _sample_of(ds, seq_dir):
+    return next(i for i, (s, k) in enumerate(ds.index) if s == seq_dir.name and k == 1)
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c.__name__[1:])
+def test_stop_names_the_file(clean, tmp_path, case):
+    root, f, msg = _corrupt(clean, tmp_path, case)
+    load_bev = case is _bad_bits
+    ds = SyntheticSequences(root, "train", TargetConfig(offsets=(0,)), load_bev=load_bev)
+    with pytest.raises((OSError, ValueError), match=msg) as e:
+        ds[_sample_of(ds, _seq(root))]
+    assert str(f) in str(e.value) or str(f.parent) in str(e.value)
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c.__name__[1:])
+def test_skip_drops_and_lists_the_sample(clean, tmp_path, case):
+    root, f, msg = _corrupt(clean, tmp_path, case)
+    ds = SyntheticSequences(
+        root, "train", TargetConfig(offsets=(0,)), load_bev=case is _bad_bits, on_error="skip"
+    )
+    bad = _sample_of(ds, _seq(root))
+    batch = collate([ds[bad], ds[(bad + 1) % len(ds)]])
+    assert len(batch["meta"]) == 1 and batch["image"].shape[0] == 1
+    assert len(batch["skipped"]) == 1 and msg in batch["skipped"][0]
+
+
+def test_training_with_skip_runs_and_prints_the_list(clean, tmp_path, capsys):
+    root, f, _ = _corrupt(clean, tmp_path, _truncate)
+    run = tmp_path / "run"
+    run.mkdir()
+    m = train(_cfg(tmp_path, f"dataset.root={root}", "data.on_error=skip"), run)
+    assert m["step"] == 4
+    out = capsys.readouterr().out
+    assert "skipped" in out and str(f) in out
+
+
+def test_check_reports_every_problem_at_once(clean, tmp_path):
+    root = tmp_path / "data"
+    shutil.copytree(clean, root)
+    files = [case(root)[0] for case in (_truncate, _missing_depth, _bad_bits)]
+    n, problems = check_dataset(root)
+    assert n >= 2 and len(problems) == 3
+    for f in files:
+        assert any(str(f) in p for p in problems)
+    r = subprocess.run(
+        [sys.executable, "-m", "bevlab.data.check", f"root={root}"], capture_output=True, text=True
+    )
+    assert r.returncode == 1 and "3 problem(s)" in r.stdout
+    n, problems = check_dataset(clean)
+    assert problems == []
