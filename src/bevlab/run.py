@@ -84,7 +84,7 @@ def check_job(cfg: DictConfig) -> None:
         if value not in allowed:
             raise ValueError(f"{key}: expected one of {allowed}, got '{value}'")
     grid, C = bev_grid(cfg), len(names)
-    for name, t in cfg.loss.terms.items():
+    for t in cfg.loss.terms.values():
         instantiate(t.term, _partial_=True)(num_classes=C)
     if cfg.mode == "rendbev":
         instantiate(cfg.renderer, _partial_=True)(grid=grid, multilabel=cfg.dataset.multilabel)
