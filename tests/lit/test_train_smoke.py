@@ -76,6 +76,7 @@ def test_train_smoke_writes_metrics_and_resumes(shared):
         ["dataset=synthetic_vssim"],
         ["mode=supervised"],
         ["renderer=volumetric_step", "renderer.samples=4"],
+        ["renderer=volumetric_world", "renderer.samples=4"],
         ["model.lifting_frame=camera"],
     ],
 )

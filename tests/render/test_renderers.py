@@ -1,7 +1,8 @@
+import pytest
 import torch
 
 from bevlab.geometry import BEVGrid, CameraMount, intrinsics_from_hfov
-from bevlab.render import DepthRenderer, StepDensity, VolumetricRenderer
+from bevlab.render import DepthRenderer, StepDensity, VolumetricRenderer, WorldOccupancy
 
 GRID = BEVGrid(x=(1.0, 33.0), y=(16.0, -16.0), resolution=0.5)
 
@@ -80,3 +81,37 @@ def test_volumetric_with_step_density_equals_depth_rendering():
     )
     slope = slope / GRID.resolution
     assert err.max() <= slope * bin_m + 1e-4, (err.max(), slope * bin_m)
+
+
+def test_world_occupancy_of_a_wall_equals_depth_rendering_at_the_wall():
+    """Voxels at x >= 10 m occupied: the volumetric render with WorldOccupancy equals the
+    depth render with each ray's depth at the wall (where the ray meets it in the band)."""
+    B, H, W = 1, 12, 16
+    K = intrinsics_from_hfov(70.0, W, H).expand(B, 1, 3, 3)
+    T_bev_cam = CameraMount(height=1.5, pitch=-3.0).T_bev_cam()[None]
+    T = torch.eye(4).expand(B, 1, 4, 4)
+    Z = 8
+    occ = torch.zeros(B, Z, *GRID.shape, dtype=torch.bool)
+    occ[:, :, round((10.0 - GRID.x[0]) / GRID.resolution) :] = True
+    # z-depth at which each pixel's ray reaches x = 10 in the BEV frame
+    px = torch.stack(
+        torch.meshgrid(torch.arange(W) + 0.5, torch.arange(H) + 0.5, indexing="xy"), -1
+    )
+    rays = torch.cat([px, torch.ones(H, W, 1)], -1) @ torch.linalg.inv(K[0, 0]).T  # z = 1
+    a = rays @ T_bev_cam[0, :3, :3].T[:, 0]
+    depth = ((10.0 - T_bev_cam[0, 0, 3]) / a).clamp(min=0)[None, None]
+    bev = torch.nn.functional.avg_pool2d(torch.randn(B, 3, *GRID.shape), 9, 1, 4)
+    d_out, d_valid = DepthRenderer(GRID)(bev, depth, K, T, T_bev_cam)
+    near, far, m = 2.0, 20.0, 1024
+    vol = VolumetricRenderer(GRID, WorldOccupancy(), samples=m, near=near, far=far, chunk=64).eval()
+    v_out, v_valid = vol(bev, depth, K, T, T_bev_cam, occupancy=occ)
+    both = d_valid & v_valid
+    assert both.float().mean() > 0.25  # rays that meet the wall inside the z band
+    err = (d_out - v_out).abs().permute(0, 1, 3, 4, 2)[both]
+    bin_m = depth.max() ** 2 * (1 / near - 1 / far) / m * 1.1 + GRID.resolution
+    slope = max(
+        (bev[..., 1:, :] - bev[..., :-1, :]).abs().max(), (bev[..., 1:] - bev[..., :-1]).abs().max()
+    )
+    assert err.max() <= slope / GRID.resolution * bin_m + 1e-4
+    with pytest.raises(ValueError, match="renderer=volumetric_world"):
+        vol(bev, depth, K, T, T_bev_cam)

@@ -317,3 +317,26 @@ def test_a_rig_mix_gives_each_sequence_one_of_its_rigs(tmp_path):
         DatasetSpec.from_dict({"rig": ["vssim_default", "vssim_default"]})
     with pytest.raises(ValueError, match="unknown rig 'vssim_upside_down'"):
         DatasetSpec.from_dict({"rig": ["vssim_default", "vssim_upside_down"]})
+
+
+def test_occupancy_fills_objects_and_the_ground_and_leaves_the_road_free(town):
+    spec = DatasetSpec.from_dict({"occupancy": True, "frames": 3})
+    assert spec.hash() != DatasetSpec().hash()
+    assert DatasetSpec.from_dict({"occupancy": False}).hash() == DatasetSpec().hash()
+    seq = render_sequence(spec, town, 0, "occ")
+    names = spec.label_scheme().bev_classes
+    cars = road = ground = 0.0
+    n_car = n_road = 0
+    for f in seq.frames:
+        occ = f.occupancy  # (Z, Hb, Wb): bins of 0.5 m from z = -1
+        assert occ.shape == (8, *spec.bev_grid().shape)
+        vehicle = f.bev[names.index("car")] | f.bev[names.index("truck")]
+        free_road = f.bev[names.index("drivable_area")] & ~f.bev[list(range(4, len(names)))].any(0)
+        cars += occ[3][vehicle].float().sum()  # 0.5-1.0 m above the ground
+        n_car += int(vehicle.sum())
+        road += occ[3][free_road].float().sum()
+        n_road += int(free_road.sum())
+        ground += occ[0].float().mean()  # 0.5-1.0 m below it
+    assert n_car > 10 and cars / n_car > 0.9
+    assert road / n_road < 0.05
+    assert ground / len(seq.frames) > 0.95

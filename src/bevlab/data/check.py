@@ -16,8 +16,7 @@ import numpy as np
 
 from bevlab.data.encodings import read_png
 from bevlab.world.schemes import IGNORE, get_scheme
-
-FOLDERS = ("rgb", "depth", "depth_pred", "semantics", "pseudo", "bev")
+from bevlab.world.writer import FOLDERS
 
 
 def check_sequence(seq_dir: Path) -> list[str]:

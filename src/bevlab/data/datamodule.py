@@ -87,6 +87,7 @@ class SyntheticDataModule(L.LightningDataModule):
                 with_targets=rendbev,
                 seed=self.seed,
                 on_error=self.on_error,
+                load_occupancy=rendbev and self.spec.occupancy,
             )
             if not rendbev:
                 self.train_set = self.train_set.select(

@@ -5,6 +5,8 @@
 * Multiclass labels: uint8 ids, 255 = ignore.
 * Depth: uint16 PNG of z-depth * scale (bevlab writes scale 256, KITTI-style; 0 = no
   depth); the scale is stated in each dataset's metadata, never guessed.
+* Voxel occupancy: (Z, Hb, Wb) bool bit-packed into one 16-bit PNG (bit z for height
+  bin z, Z <= 16).
 """
 
 from __future__ import annotations
@@ -42,6 +44,20 @@ def decode_multilabel(packed: np.ndarray, num_classes: int, path: str | os.PathL
         )
     bits = (p[None] >> torch.arange(num_classes + 1)[:, None, None]) & 1
     return bits[:num_classes].bool(), ~bits[num_classes].bool()
+
+
+def encode_occupancy(occ: torch.Tensor):
+    """(Z, Hb, Wb) bool -> (Hb, Wb) uint16, bit z set where voxel z is occupied."""
+    bits = (
+        occ.to(torch.int32) << torch.arange(occ.shape[0], dtype=torch.int32)[:, None, None]
+    ).sum(0)
+    return bits.numpy().astype(np.uint16)
+
+
+def decode_occupancy(packed, z: int) -> torch.Tensor:
+    """(Hb, Wb) uint16 -> (Z, Hb, Wb) bool."""
+    p = torch.from_numpy(packed.astype(np.int32))
+    return ((p[None] >> torch.arange(z)[:, None, None]) & 1).bool()
 
 
 def encode_depth(depth: torch.Tensor, scale: float = DEPTH_SCALE) -> np.ndarray:

@@ -5,7 +5,8 @@ One sample = one reference frame t of a sequence and its target frames t + offse
     image (3, H, W) float in [0, 1], K (3, 3), T_bev_cam (4, 4) nominal,
     tgt_depth (S, H, W) metres (0 = none), tgt_K (S, 3, 3), T_ref_tgt (S, 4, 4),
     tgt_semantics (S, C, H, W) bool (multilabel) or (S, H, W) long BEV ids (255 ignore),
-    tgt_valid (S, H, W) bool, and, only when ``load_bev``, bev_target
+    tgt_valid (S, H, W) bool, occupancy (Z, Hb, Wb) bool when ``load_occupancy``, and,
+    only when ``load_bev``, bev_target
     ((C, Hb, Wb) bool or (Hb, Wb) long) and bev_valid (Hb, Wb); meta: sample ids.
 PV targets are mapped to BEV classes by the label scheme's ``pv_to_bev``.
 """
@@ -20,7 +21,7 @@ from pathlib import Path
 import torch
 from torch.utils.data import Dataset
 
-from bevlab.data.encodings import decode_depth, decode_multilabel, read_png
+from bevlab.data.encodings import decode_depth, decode_multilabel, decode_occupancy, read_png
 from bevlab.geometry import perturb_pose, relative_pose
 from bevlab.world.schemes import IGNORE, get_scheme
 
@@ -66,6 +67,7 @@ class SyntheticSequences(Dataset):
     with_targets: bool = True
     seed: int = 0
     on_error: str = "stop"  # stop | skip: a bad sample becomes {"skipped": message}
+    load_occupancy: bool = False  # the reference frame's world occupancy (Z, Hb, Wb)
 
     def __post_init__(self) -> None:
         if self.on_error not in ("stop", "skip"):
@@ -190,6 +192,14 @@ class SyntheticSequences(Dataset):
                 tgt_semantics=torch.stack(sems),
                 tgt_valid=torch.stack(valids),
             )
+        if self.load_occupancy:
+            z = meta.get("occupancy_z_bins", 0)
+            if not z:
+                raise ValueError(
+                    f"{self.root / self.split / seq_id / 'meta.json'}: the dataset has no world "
+                    f"occupancy; generate it with dataset.world.occupancy=true"
+                )
+            out["occupancy"] = decode_occupancy(read_png(self._path(seq_id, "occupancy", t)), z)
         if self.load_bev:
             path = self._path(seq_id, "bev", t)
             raw = read_png(path)

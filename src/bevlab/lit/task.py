@@ -102,8 +102,14 @@ class BEVTask(L.LightningModule):
                 raise RuntimeError(
                     "mode=rendbev received a batch with BEV labels: no BEV label may reach training"
                 )
+            extra = {"occupancy": batch["occupancy"]} if "occupancy" in batch else {}
             pred, valid = self.renderer(
-                bev, batch["tgt_depth"], batch["tgt_K"], batch["T_ref_tgt"], batch["T_bev_cam"]
+                bev,
+                batch["tgt_depth"],
+                batch["tgt_K"],
+                batch["T_ref_tgt"],
+                batch["T_bev_cam"],
+                **extra,
             )
             valid = valid & batch["tgt_valid"]
             target = batch["tgt_semantics"]

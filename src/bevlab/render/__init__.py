@@ -2,6 +2,6 @@
 
 from bevlab.render.depth import DepthRenderer
 from bevlab.render.sampling import sample_bev
-from bevlab.render.volumetric import StepDensity, VolumetricRenderer
+from bevlab.render.volumetric import StepDensity, VolumetricRenderer, WorldOccupancy
 
-__all__ = ["DepthRenderer", "StepDensity", "VolumetricRenderer", "sample_bev"]
+__all__ = ["DepthRenderer", "StepDensity", "VolumetricRenderer", "WorldOccupancy", "sample_bev"]

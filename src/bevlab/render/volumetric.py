@@ -23,11 +23,49 @@ class StepDensity(nn.Module):
         return behind.to(z.dtype) * self.sigma
 
 
+class WorldOccupancy(nn.Module):
+    """Density from the synthetic world's exact voxel occupancy of the reference frame:
+    ``sigma`` inside occupied voxels, 0 elsewhere (what a perfect density field would
+    give; the scene is taken as static at the reference time). Called with sample points
+    ``pts_bev`` (B, S, N, m, 3) in the reference BEV frame and ``occupancy`` (B, Z, Hb, Wb)
+    bool on ``grid`` with Z equal height bins of its z band; returns (B, S, N, m)."""
+
+    def __init__(self, sigma: float = 1e4):
+        super().__init__()
+        self.sigma = sigma
+
+    def forward(
+        self,
+        z: torch.Tensor,
+        pts_bev: torch.Tensor,
+        occupancy: torch.Tensor | None,
+        grid: BEVGrid,
+        **_,
+    ) -> torch.Tensor:
+        if occupancy is None:
+            raise ValueError(
+                "renderer.density=WorldOccupancy needs the world's occupancy in the batch: "
+                "use renderer=volumetric_world (it sets dataset.world.occupancy=true)"
+            )
+        B, Z, Hb, Wb = occupancy.shape
+        dz = (grid.z[1] - grid.z[0]) / Z
+        row = ((pts_bev[..., 0] - grid.x[0]) / grid.resolution).floor().long()
+        col = ((grid.y[0] - pts_bev[..., 1]) / grid.resolution).floor().long()
+        zb = ((pts_bev[..., 2] - grid.z[0]) / dz).floor().long()
+        inside = (row >= 0) & (row < Hb) & (col >= 0) & (col < Wb) & (zb >= 0) & (zb < Z)
+        b = torch.arange(B, device=z.device).view(B, *([1] * (pts_bev.dim() - 2)))
+        idx = ((b * Z + zb.clamp(0, Z - 1)) * Hb + row.clamp(0, Hb - 1)) * Wb + col.clamp(0, Wb - 1)
+        occ = occupancy.reshape(-1)[idx] & inside
+        return occ.to(z.dtype) * self.sigma
+
+
 class VolumetricRenderer(nn.Module):
     """Alpha-composite BEV semantics sampled at m points per target ray.
 
     Samples are uniform in disparity between ``near`` and ``far`` (z-depth, metres), with
-    jitter in training. ``density(z, depth=..., pts=...)`` returns (B, S, N, m) densities.
+    jitter in training. ``density(z, depth=, pts=, pts_bev=, occupancy=, grid=)`` returns
+    (B, S, N, m) densities per metre (``pts``: target camera frame, ``pts_bev``: reference
+    BEV frame); a source takes what it needs.
     Rays are processed in chunks of ``chunk`` pixels so that memory grows with points,
     not with points x samples x classes at once.
     """
@@ -69,8 +107,10 @@ class VolumetricRenderer(nn.Module):
         tgt_K: torch.Tensor,
         T_ref_tgt: torch.Tensor,
         T_bev_cam: torch.Tensor,
+        occupancy: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Same signature and outputs as ``DepthRenderer.forward``; valid where the ray has
+        """Same signature and outputs as ``DepthRenderer.forward`` (plus the reference
+        frame's ``occupancy`` for a density source that reads it); valid where the ray has
         a finite geometry (depth > 0) and accumulates weight inside the BEV extent."""
         B, S, H, W = tgt_depth.shape
         C = bev.shape[1]
@@ -87,14 +127,21 @@ class VolumetricRenderer(nn.Module):
             z = self.sample_depths((B, S, n), bev.device, bev.dtype)  # (B, S, n, m)
             p = px[:, :, lo:hi, None].expand(B, S, n, self.m, 2)
             pts = unproject_depth(p, z, tgt_K[:, :, None, None])  # (B, S, n, m, 3)
-            sigma = self.density(z, depth=depth[:, :, lo:hi], pts=pts)
+            pb = pts @ T[:, :, None, :3, :3].transpose(-1, -2) + T[:, :, None, None, :3, 3]
+            sigma = self.density(
+                z,
+                depth=depth[:, :, lo:hi],
+                pts=pts,
+                pts_bev=pb,
+                occupancy=occupancy,
+                grid=self.grid,
+            )
             delta = torch.cat([z[..., 1:] - z[..., :-1], torch.full_like(z[..., :1], 1e10)], -1)
             alpha = 1 - torch.exp(-sigma * delta)
             trans = torch.cumprod(
                 torch.cat([torch.ones_like(alpha[..., :1]), 1 - alpha[..., :-1] + 1e-10], -1), -1
             )
             w = alpha * trans  # (B, S, n, m)
-            pb = pts @ T[:, :, None, :3, :3].transpose(-1, -2) + T[:, :, None, None, :3, 3]
             vals, inside = sample_bev(bev, pb.reshape(B, -1, 3), self.grid)
             vals = vals.reshape(B, C, S, n, self.m)
             w_in = w * inside.reshape(B, S, n, self.m)

@@ -6,10 +6,11 @@ from dataclasses import dataclass
 
 import torch
 
-from bevlab.geometry import CameraRig
+from bevlab.geometry import CameraRig, invert
 from bevlab.world.ego import Drive, body_poses, clear_lane
 from bevlab.world.errors import predicted_depth, pseudolabels
 from bevlab.world.frame import bev_truth, render_view
+from bevlab.world.occupancy import occupancy_grid
 from bevlab.world.spec import DatasetSpec
 from bevlab.world.town import Town
 
@@ -28,6 +29,7 @@ class Frame:
     instance: torch.Tensor  # (H, W) long
     bev: torch.Tensor  # (C, Hb, Wb) bool or (Hb, Wb) uint8
     bev_valid: torch.Tensor  # (Hb, Wb) bool
+    occupancy: torch.Tensor | None = None  # (Z, Hb, Wb) bool, when spec.occupancy
 
 
 @dataclass
@@ -81,6 +83,11 @@ def render_sequence(
         )
         dpred = predicted_depth(view.depth, errs, fg)
         bev, valid = bev_truth(local, scheme, grid, rig, T_world_cam[k], t, view.depth)
+        occ = (
+            occupancy_grid(local, t, T_world_cam[k] @ invert(rig.T_bev_cam()), grid)
+            if spec.occupancy
+            else None
+        )
         frames.append(
             Frame(
                 t,
@@ -93,6 +100,7 @@ def render_sequence(
                 view.instance,
                 bev,
                 valid,
+                occ,
             )
         )
     return RenderedSequence(seq_id, town.seed, rig, frames)

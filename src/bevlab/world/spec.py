@@ -51,6 +51,7 @@ class DatasetSpec:
     pseudolabels: PseudoLabelConfig = field(default_factory=PseudoLabelConfig)
     depth_model: str = "large"
     rig_sampler: RigSampler | None = None  # random rig per sequence (viewpoint augmentation)
+    occupancy: bool = False  # also write the exact voxel occupancy (world/occupancy.py)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> DatasetSpec:
@@ -102,7 +103,10 @@ class DatasetSpec:
 
     def hash(self) -> str:
         """Stable 12-hex-digit hash of everything that changes the generated files."""
-        blob = json.dumps({"v": FORMAT_VERSION, **self.to_dict()}, sort_keys=True, default=list)
+        d = self.to_dict()
+        if not d["occupancy"]:  # added after format 2: off, the files are unchanged
+            d.pop("occupancy")
+        blob = json.dumps({"v": FORMAT_VERSION, **d}, sort_keys=True, default=list)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
     def label_scheme(self) -> LabelScheme:

@@ -1,7 +1,8 @@
 """The synthetic world's on-disk format (documented in DESIGN.md, "Synthetic world format").
 
 Per sequence ``<root>/<split>/<seq_id>/``: ``rgb/``, ``depth/``, ``semantics/``,
-``pseudo/``, ``depth_pred/``, ``bev/`` PNGs named ``{frame:06d}.png`` and ``meta.json``
+``pseudo/``, ``depth_pred/``, ``bev/`` (and ``occupancy/`` with ``spec.occupancy``) PNGs
+named ``{frame:06d}.png`` and ``meta.json``
 (rig, K, nominal T_bev_cam, true T_world_cam per frame, label scheme, class names,
 depth scale). ``meta.json`` is written last and atomically: a sequence without it is
 incomplete and is regenerated.
@@ -17,6 +18,7 @@ from bevlab.data.encodings import (
     atomic_write_bytes,
     encode_depth,
     encode_multilabel,
+    encode_occupancy,
     write_png,
 )
 from bevlab.world.sequence import RenderedSequence
@@ -46,6 +48,8 @@ def write_sequence(root: Path, spec: DatasetSpec, seq: RenderedSequence) -> Path
         write_png(d / "depth_pred" / name, encode_depth(f.depth_pred))
         bev = encode_multilabel(f.bev, f.bev_valid) if scheme.multilabel else f.bev.numpy()
         write_png(d / "bev" / name, bev)
+        if f.occupancy is not None:
+            write_png(d / "occupancy" / name, encode_occupancy(f.occupancy))
     rig = seq.rig
     meta = {
         "format_version": FORMAT_VERSION,
@@ -73,6 +77,9 @@ def write_sequence(root: Path, spec: DatasetSpec, seq: RenderedSequence) -> Path
             "z": list(spec.grid_z),
         },
         "fps": spec.fps,
+        "occupancy_z_bins": int(seq.frames[0].occupancy.shape[0])
+        if seq.frames[0].occupancy is not None
+        else 0,
         "frames": [
             {"index": k, "time": round(f.time, 6), "T_world_cam": f.T_world_cam.tolist()}
             for k, f in enumerate(seq.frames)
