@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import torch
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -75,14 +76,17 @@ def test_sigkill_then_rerun_continues_and_matches_an_uninterrupted_run(tmp_path)
         assert a[k] == b[k], f"{k}: uninterrupted {a[k]} vs resumed {b[k]}"
 
 
-def test_sigterm_saves_a_checkpoint_and_exits_143(tmp_path):
+@pytest.mark.parametrize(
+    "sig, code, word", [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 1, "interrupt")]
+)
+def test_sigterm_and_ctrl_c_save_a_checkpoint(tmp_path, sig, code, word):
     out = tmp_path / "term"
     p = _start_and_wait_for_checkpoint(tmp_path, out)
-    p.send_signal(signal.SIGTERM)
+    p.send_signal(sig)
     stdout = p.communicate(timeout=120)[0]
-    assert p.returncode == 143, stdout[-2000:]
-    assert "SIGTERM at step" in stdout and "rerun the same command" in stdout
-    step = int(stdout.split("SIGTERM at step ")[1].split(":")[0])
+    assert p.returncode == code, stdout[-2000:]
+    assert f"{word} at step" in stdout and "rerun the same command" in stdout
+    step = int(stdout.split(f"{word} at step ")[1].split(":")[0])
     assert _ckpt_step(out) == step >= 4
     r = subprocess.run(_cmd(tmp_path, out), cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0 and _metrics(out)["step"] == STEPS

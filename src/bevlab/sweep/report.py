@@ -24,11 +24,15 @@ def trial_rows(study: optuna.Study, spec: SweepSpec) -> tuple[list[str], list[di
     extra = [m for m in SHOWN_METRICS if m not in objs]
     cols = ["trial", *params, "state", *objs, *extra, "duration_s", "note", "run_dir"]
     rows = []
-    for t in study.get_trials(deepcopy=False):
+    trials = study.get_trials(deepcopy=False)
+    retried_as = {t.user_attrs["retry_of"]: t.number for t in trials if "retry_of" in t.user_attrs}
+    for t in trials:
         if "over_budget" in t.user_attrs:
             continue
         m = t.user_attrs.get("metrics", {})
         note = t.user_attrs.get("error", "")
+        if t.number in retried_as:
+            note = f"requeued as trial {retried_as[t.number]} {note}"
         if "retry_of" in t.user_attrs:
             note = f"retry of {t.user_attrs['retry_of']} ({t.user_attrs.get('retry_reason', '')}) {note}"
         if t.state == TrialState.PRUNED and t.intermediate_values:
