@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -54,6 +55,45 @@ class TargetConfig:
         for k in ("depth_noise", "pose_trans_sigma", "pose_rot_sigma"):
             if getattr(self, k) < 0:
                 raise ValueError(f"ablation.{k}: expected >= 0, got {getattr(self, k)}")
+
+
+def target_frames(
+    targets: TargetConfig,
+    T_world: torch.Tensor,
+    t: int,
+    tgt: list[int],
+    K: torch.Tensor,
+    depth_of: Callable[[int], torch.Tensor],
+    pv_of: Callable[[int], tuple[torch.Tensor, torch.Tensor]],
+    g: torch.Generator,
+) -> dict[str, torch.Tensor]:
+    """The rendering-supervision keys of a sample with reference frame ``t`` and target
+    frames ``tgt`` (indices into ``T_world`` (n, 4, 4), the true camera-to-world poses):
+    depth (``depth_of(k)``: (H, W) metres, 0 = none) with the configured Gaussian noise,
+    PV targets (``pv_of(k)``: BEV-class targets and their validity), relative poses
+    T_ref_tgt with the configured per-target noise (the reference frame keeps its pose)."""
+    depths, sems, valids = [], [], []
+    for k in tgt:
+        d = depth_of(k)
+        if targets.depth_noise > 0:
+            noisy = d + targets.depth_noise * torch.randn(d.shape, generator=g)
+            d = torch.where(d > 0, noisy.clamp(min=0.1), d)
+        sem, ok = pv_of(k)
+        depths.append(d)
+        sems.append(sem)
+        valids.append(ok & (d > 0))
+    T_ref_tgt = relative_pose(T_world[t], T_world[tgt])
+    if targets.pose_trans_sigma > 0 or targets.pose_rot_sigma > 0:
+        noisy = perturb_pose(T_ref_tgt, targets.pose_trans_sigma, targets.pose_rot_sigma, g)
+        is_ref = torch.tensor([k == t for k in tgt])
+        T_ref_tgt = torch.where(is_ref[:, None, None], T_ref_tgt, noisy)
+    return {
+        "tgt_depth": torch.stack(depths),
+        "tgt_K": K.expand(len(tgt), 3, 3).clone(),
+        "T_ref_tgt": T_ref_tgt,
+        "tgt_semantics": torch.stack(sems),
+        "tgt_valid": torch.stack(valids),
+    }
 
 
 @dataclass
@@ -158,39 +198,23 @@ class SyntheticSequences(Dataset):
             "meta": {"seq_id": seq_id, "frame": t},
         }
         if self.with_targets:
-            g = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
             depth_dir = "depth" if self.targets.depth_source == "gt" else "depth_pred"
             pv_dir = "semantics" if self.targets.pv_source == "gt" else "pseudo"
-            depths, sems, valids = [], [], []
-            for k in tgt:
-                d = decode_depth(read_png(self._path(seq_id, depth_dir, k)), meta["depth_scale"])
-                if self.targets.depth_noise > 0:
-                    d = torch.where(
-                        d > 0,
-                        (d + self.targets.depth_noise * torch.randn(d.shape, generator=g)).clamp(
-                            min=0.1
-                        ),
-                        d,
-                    )
-                sem, ok = self._pv_targets(
-                    torch.from_numpy(read_png(self._path(seq_id, pv_dir, k)))
-                )
-                depths.append(d)
-                sems.append(sem)
-                valids.append(ok & (d > 0))
-            T_ref_tgt = relative_pose(T_world[t], T_world[tgt])
-            if self.targets.pose_trans_sigma > 0 or self.targets.pose_rot_sigma > 0:
-                noisy = perturb_pose(
-                    T_ref_tgt, self.targets.pose_trans_sigma, self.targets.pose_rot_sigma, g
-                )
-                is_ref = torch.tensor([k == t for k in tgt])
-                T_ref_tgt = torch.where(is_ref[:, None, None], T_ref_tgt, noisy)
             out.update(
-                tgt_depth=torch.stack(depths),
-                tgt_K=K.expand(len(tgt), 3, 3).clone(),
-                T_ref_tgt=T_ref_tgt,
-                tgt_semantics=torch.stack(sems),
-                tgt_valid=torch.stack(valids),
+                target_frames(
+                    self.targets,
+                    T_world,
+                    t,
+                    tgt,
+                    K,
+                    lambda k: decode_depth(
+                        read_png(self._path(seq_id, depth_dir, k)), meta["depth_scale"]
+                    ),
+                    lambda k: self._pv_targets(
+                        torch.from_numpy(read_png(self._path(seq_id, pv_dir, k)))
+                    ),
+                    torch.Generator().manual_seed(self.seed * 1_000_003 + i),
+                )
             )
         if self.load_occupancy:
             z = meta.get("occupancy_z_bins", 0)
