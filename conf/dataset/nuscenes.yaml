@@ -1,8 +1,18 @@
-# The real nuScenes (v1.0-trainval) in its native layout. The adapter is not built yet:
-# bevlab stops with a message; run the same recipe on the world with dataset=synthetic_nuscenes.
+# The real nuScenes in its native layout (bevlab.data.nuscenes): CAM_FRONT, PON's 14
+# classes and 0.25 m grid in the camera frame, PON's train/val scenes.
 defaults:
   - synthetic_nuscenes
   - _self_
 name: nuscenes
 kind: nuscenes
 root: ${paths.data_dir}/nuscenes
+version: v1.0-trainval           # or v1.0-mini
+labels_root: null                # PON labels; null: <root>/bevlab/pon_labels
+image_size: [896, 448]           # (W, H) the thesis' input size; K is scaled with it
+depth_source: metric3d           # <root>/bevlab/depth/<source>/
+pv_source: pseudo                # <root>/bevlab/pv/<source>/
+grid:                            # PON: x forward 1..50 m, y 25 m left .. 25 m right
+  x: [1.0, 50.0]
+  y: [25.0, -25.0]
+  resolution: 0.25
+  z: [-4.0, 2.0]                 # relative to the camera (PON's y in [-2, 4])

@@ -15,7 +15,12 @@ from rich.console import Console
 from rich.table import Table
 
 from bevlab.config import overrides_hash
-from bevlab.data.datamodule import SyntheticDataModule, report_skipped
+from bevlab.data.datamodule import (
+    BEVDataModule,
+    NuScenesDataModule,
+    SyntheticDataModule,
+    report_skipped,
+)
 from bevlab.data.encodings import atomic_write_bytes
 from bevlab.data.synthetic import TargetConfig
 from bevlab.geometry import BEVGrid
@@ -32,8 +37,32 @@ def bev_grid(cfg: DictConfig) -> BEVGrid:
     return BEVGrid(x=g.x, y=g.y, resolution=g.resolution, z=g.z)
 
 
-def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> SyntheticDataModule:
-    """The dataset's datamodule; with ``rig``, the val split only, seen from that viewpoint."""
+def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> BEVDataModule:
+    """The dataset's datamodule; with ``rig`` (synthetic only), the val split only, seen
+    from that viewpoint."""
+    common = dict(
+        mode=mode,
+        targets=OmegaConf.to_container(cfg.ablation.targets, resolve=True),
+        label_fraction=cfg.ablation.label_fraction,
+        batch_size=cfg.data.batch_size,
+        num_workers=cfg.data.num_workers,
+        seed=cfg.seed,
+        max_val_samples=cfg.data.max_val_samples,
+        on_error=cfg.data.get("on_error", "stop"),
+    )
+    if cfg.dataset.kind == "nuscenes":
+        if rig is not None:
+            raise ValueError("eval.viewpoints: only the synthetic world renders other viewpoints")
+        d = cfg.dataset
+        return NuScenesDataModule(
+            root=d.root,
+            version=d.version,
+            labels_root=d.labels_root,
+            size=tuple(d.image_size),
+            depth_source=d.depth_source,
+            pv_source=d.pv_source,
+            **common,
+        )
     if cfg.dataset.kind != "synthetic":
         raise ValueError(
             f"dataset '{cfg.dataset.name}' (expected at {cfg.dataset.root}): bevlab cannot read the "
@@ -47,15 +76,8 @@ def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> Synt
         world=world,
         cache_dir=cfg.paths.cache_dir,
         root=cfg.dataset.root,
-        mode=mode,
-        targets=OmegaConf.to_container(cfg.ablation.targets, resolve=True),
-        label_fraction=cfg.ablation.label_fraction,
-        batch_size=cfg.data.batch_size,
-        num_workers=cfg.data.num_workers,
         gen_workers=cfg.data.gen_workers,
-        seed=cfg.seed,
-        max_val_samples=cfg.data.max_val_samples,
-        on_error=cfg.data.get("on_error", "stop"),
+        **common,
     )
 
 
@@ -123,7 +145,7 @@ def build_task(cfg: DictConfig, mode: str, init_ckpt: str | None = None) -> BEVT
 
 
 def estimate_class_weights(
-    task: BEVTask, dm: SyntheticDataModule, run_dir: Path, max_samples: int = 64
+    task: BEVTask, dm: BEVDataModule, run_dir: Path, max_samples: int = 64
 ) -> dict:
     """Count positives/negatives (multilabel) or class frequencies (multiclass) of the
     training targets once before fit, set them on the loss terms, save them."""
@@ -159,7 +181,7 @@ def estimate_class_weights(
 
 @torch.no_grad()
 def evaluate(
-    cfg: DictConfig, dm: SyntheticDataModule, task: BEVTask | None, split: str = "val"
+    cfg: DictConfig, dm: BEVDataModule, task: BEVTask | None, split: str = "val"
 ) -> dict[str, dict]:
     """IoU of the model (if any) and of the two label-free baselines on a split."""
     grid = bev_grid(cfg)
@@ -174,23 +196,25 @@ def evaluate(
         meters["model"] = MaskedIoU(C, ml)
     loader = dm.val_dataloader() if split == "val" else dm.test_dataloader()
     skipped: list[str] = []
+    seen: set[str] = set()
     for batch in loader:
         skipped.extend(batch["skipped"])
         if not batch["meta"]:
             continue
-        pv, pv_valid = batch["tgt_semantics"][:, 0], batch["tgt_valid"][:, 0]
-        preds = {
-            "IPM": methods["IPM"](pv, pv_valid, batch["K"], batch["T_bev_cam"]),
-            "depth_unprojection": methods["depth_unprojection"](
+        preds = {}
+        if "tgt_semantics" in batch:  # the baselines need the reference frame's PV labels and depth
+            pv, pv_valid = batch["tgt_semantics"][:, 0], batch["tgt_valid"][:, 0]
+            preds["IPM"] = methods["IPM"](pv, pv_valid, batch["K"], batch["T_bev_cam"])
+            preds["depth_unprojection"] = methods["depth_unprojection"](
                 pv, pv_valid, batch["tgt_depth"][:, 0], batch["K"], batch["T_bev_cam"]
-            ),
-        }
+            )
         if task is not None:
             preds["model"] = task.model(batch["image"], batch["K"], batch["T_bev_cam"])
         for k, p in preds.items():
             meters[k].update(p, batch["bev_target"], batch["bev_valid"])
+            seen.add(k)
     report_skipped(skipped, f"{split} evaluation")
-    return {k: m.compute() for k, m in meters.items()}
+    return {k: m.compute() for k, m in meters.items() if k in seen}
 
 
 def flat_metrics(

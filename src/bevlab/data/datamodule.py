@@ -1,10 +1,5 @@
-"""The LightningDataModule of the synthetic world.
-
-Generates the dataset on first use into the cache folder keyed by the spec hash (or reads
-``root``), then serves: train (RendBEV: images + target frames, no BEV labels; supervised
-and finetune: the labelled fraction with BEV labels), val and test (BEV labels for
-evaluation, target frames for the rendering baselines).
-"""
+"""LightningDataModules: what every dataset shares (``BEVDataModule``), the synthetic
+world (``SyntheticDataModule``) and nuScenes (``NuScenesDataModule``)."""
 
 from __future__ import annotations
 
@@ -14,6 +9,7 @@ import lightning as L
 import torch
 from torch.utils.data import DataLoader
 
+from bevlab.data.nuscenes import SEMI_BEVSEG_KEYFRAMES, NuScenesIndex, NuScenesSequences
 from bevlab.data.sampler import EpochShuffleSampler
 from bevlab.data.synthetic import SyntheticSequences, TargetConfig, label_fraction
 from bevlab.world.generate import cache_root, generate
@@ -38,19 +34,22 @@ def report_skipped(messages: list[str], where: str) -> None:
         print(f"{where}: skipped {len(messages)} bad sample(s) (data.on_error=skip):\n  {lines}")
 
 
-class SyntheticDataModule(L.LightningDataModule):
+class BEVDataModule(L.LightningDataModule):
+    """What every dataset shares: modes (rendbev: images + target frames, no BEV labels;
+    supervised / finetune: the labelled fraction with BEV labels), the label-fraction
+    rule, val/test with BEV labels (and the reference frame's depth and PV labels for the
+    rendering baselines), loaders. Subclasses build a split with ``make_split``."""
+
+    frames_per_sequence: int | None = None  # for the label-fraction rule (None: all)
+
     def __init__(
         self,
-        world: dict,
-        cache_dir: str,
-        root: str | None = None,
         mode: str = "rendbev",
         targets: dict | None = None,
         label_fraction: float = 1.0,
         fraction_rule: str = "first",
         batch_size: int = 8,
         num_workers: int = 2,
-        gen_workers: int = 2,
         seed: int = 0,
         max_val_samples: int | None = None,
         on_error: str = "stop",
@@ -60,8 +59,6 @@ class SyntheticDataModule(L.LightningDataModule):
             raise ValueError(f"mode: expected rendbev, supervised or finetune, got '{mode}'")
         if batch_size < 1:
             raise ValueError(f"data.batch_size: expected >= 1, got {batch_size}")
-        self.spec = DatasetSpec.from_dict(world)
-        self.root = Path(root) if root else cache_root(cache_dir, self.spec)
         self.mode = mode
         self.targets = TargetConfig(**(targets or {}))
         if not 0.0 < label_fraction <= 1.0:
@@ -69,44 +66,34 @@ class SyntheticDataModule(L.LightningDataModule):
                 f"ablation.label_fraction: expected a value in (0, 1], got {label_fraction}"
             )
         self.fraction, self.fraction_rule = label_fraction, fraction_rule
-        self.batch_size, self.num_workers, self.gen_workers = batch_size, num_workers, gen_workers
+        self.batch_size, self.num_workers = batch_size, num_workers
         self.seed, self.max_val_samples, self.on_error = seed, max_val_samples, on_error
 
-    def prepare_data(self) -> None:
-        generate(self.spec, self.root, workers=self.gen_workers)
+    def make_split(self, split: str, targets: TargetConfig, train: bool):
+        """The dataset of ``split``: for training in this mode (``train``), or for evaluation."""
+        raise NotImplementedError
+
+    def has_split(self, split: str) -> bool:
+        return True
 
     def setup(self, stage: str | None = None) -> None:
         """``fit`` (or None) builds the training set; every stage builds val and test."""
         if stage in (None, "fit"):
-            rendbev = self.mode == "rendbev"
-            self.train_set = SyntheticSequences(
-                self.root,
-                "train",
-                self.targets,
-                load_bev=not rendbev,
-                with_targets=rendbev,
-                seed=self.seed,
-                on_error=self.on_error,
-                load_occupancy=rendbev and self.spec.occupancy,
-            )
-            if not rendbev:
-                self.train_set = self.train_set.select(
-                    label_fraction(
-                        self.train_set.index, self.fraction, self.fraction_rule, self.seed
-                    )
+            self.train_set = self.make_split("train", self.targets, train=True)
+            if self.mode != "rendbev":
+                refs = label_fraction(
+                    self.train_set.index,
+                    self.fraction,
+                    self.fraction_rule,
+                    self.seed,
+                    self.frames_per_sequence,
                 )
+                self.train_set = self.train_set.select(refs)
         self.val_set = self._eval_set("val")
-        self.test_set = self._eval_set("test") if "test" in self.spec.splits else self.val_set
+        self.test_set = self._eval_set("test") if self.has_split("test") else self.val_set
 
-    def _eval_set(self, split: str) -> SyntheticSequences:
-        ds = SyntheticSequences(
-            self.root,
-            split,
-            TargetConfig(offsets=(0,)),
-            load_bev=True,
-            with_targets=True,
-            on_error=self.on_error,
-        )
+    def _eval_set(self, split: str):
+        ds = self.make_split(split, TargetConfig(offsets=(0,)), train=False)
         if self.max_val_samples and len(ds) > self.max_val_samples:
             step = len(ds) / self.max_val_samples
             ds = ds.select([ds.index[int(i * step)] for i in range(self.max_val_samples)])
@@ -131,3 +118,88 @@ class SyntheticDataModule(L.LightningDataModule):
 
     def test_dataloader(self) -> DataLoader:
         return self._loader(self.test_set, False)
+
+
+class SyntheticDataModule(BEVDataModule):
+    """The synthetic world: generated on first use into the cache keyed by the spec hash
+    (or read from ``root``)."""
+
+    def __init__(
+        self,
+        world: dict,
+        cache_dir: str,
+        root: str | None = None,
+        gen_workers: int = 2,
+        **kwargs,
+    ):
+        super().__init__(**kwargs)
+        self.spec = DatasetSpec.from_dict(world)
+        self.root = Path(root) if root else cache_root(cache_dir, self.spec)
+        self.gen_workers = gen_workers
+
+    def prepare_data(self) -> None:
+        generate(self.spec, self.root, workers=self.gen_workers)
+
+    def has_split(self, split: str) -> bool:
+        return split in self.spec.splits
+
+    def make_split(self, split: str, targets: TargetConfig, train: bool) -> SyntheticSequences:
+        rendbev = train and self.mode == "rendbev"
+        return SyntheticSequences(
+            self.root,
+            split,
+            targets,
+            load_bev=not rendbev,
+            with_targets=rendbev or not train,
+            seed=self.seed,
+            on_error=self.on_error,
+            load_occupancy=rendbev and self.spec.occupancy,
+        )
+
+
+class NuScenesDataModule(BEVDataModule):
+    """nuScenes in its native layout (``bevlab.data.nuscenes``): PON's train/val scenes,
+    Semi-BEVseg's label fractions (the first int(p * 40) keyframes of each scene); the
+    test split is PON's val."""
+
+    frames_per_sequence = SEMI_BEVSEG_KEYFRAMES
+
+    def __init__(
+        self,
+        root: str,
+        version: str = "v1.0-trainval",
+        labels_root: str | None = None,
+        size: tuple[int, int] = (896, 448),
+        depth_source: str = "metric3d",
+        pv_source: str = "pseudo",
+        **kwargs,
+    ):
+        super().__init__(**kwargs)
+        self.root, self.version = Path(root), version
+        self.labels_root = Path(labels_root) if labels_root else self.root / "bevlab" / "pon_labels"
+        self.size, self.depth_source, self.pv_source = tuple(size), depth_source, pv_source
+
+    def prepare_data(self) -> None:
+        self.nusc = NuScenesIndex(self.root, self.version)
+
+    def has_split(self, split: str) -> bool:
+        return split != "test"
+
+    def make_split(self, split: str, targets: TargetConfig, train: bool) -> NuScenesSequences:
+        if not hasattr(self, "nusc"):
+            self.prepare_data()
+        rendbev = train and self.mode == "rendbev"
+        rendering_inputs = (self.root / "bevlab" / "depth" / self.depth_source).is_dir()
+        return NuScenesSequences(
+            self.nusc,
+            split,
+            self.labels_root,
+            size=self.size,
+            targets=targets,
+            load_bev=not rendbev,
+            with_targets=rendbev or (not train and rendering_inputs),
+            depth_source=self.depth_source,
+            pv_source=self.pv_source,
+            seed=self.seed,
+            on_error=self.on_error,
+        )

@@ -251,7 +251,9 @@ def label_fraction(
     """The labelled subset of reference frames.
 
     ``first`` (Semi-BEVseg's rule): the first ceil(fraction * n) frames of each sequence
-    (at least one). ``random``: a seeded random subset of the same size overall.
+    (at least one); with ``frames_per_sequence``, the first int(fraction * that) frames,
+    as Semi-BEVseg counts for nuScenes (40 keyframes a scene: 5 % -> 2). ``random``: a
+    seeded random subset of the same size overall.
     """
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"label fraction must be in (0, 1], got {fraction}")
@@ -262,7 +264,12 @@ def label_fraction(
         out = []
         for s, ks in by_seq.items():
             ks = sorted(ks)
-            out += [(s, k) for k in ks[: max(1, math.ceil(fraction * len(ks)))]]
+            n = (
+                int(fraction * frames_per_sequence)
+                if frames_per_sequence
+                else math.ceil(fraction * len(ks))
+            )
+            out += [(s, k) for k in ks[: max(1, n)]]
         return out
     if rule == "random":
         n = max(1, round(fraction * len(refs)))

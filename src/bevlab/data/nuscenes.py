@@ -1,0 +1,264 @@
+"""nuScenes read in its native layout (v1.0-trainval / v1.0-mini): CAM_FRONT sequences,
+poses, PON's BEV labels, and precomputed depth and PV labels for RendBEV.
+
+Layout (formats.md, "nuScenes"): ``<root>/<version>/*.json`` (the devkit's tables; this
+module reads scene, sample, sample_data, calibrated_sensor, ego_pose and sensor directly,
+without the devkit), images under ``<root>/samples|sweeps/CAM_FRONT/``. Beside them, in
+bevlab's own folders:
+
+- ``<labels_root>/<sample_data token>.png``: PON's BEV labels (14 classes bit-packed in a
+  16-bit PNG, bit 14 invalid), one per CAM_FRONT keyframe;
+- ``<root>/bevlab/depth/<source>/<sample_data token>.png``: precomputed z-depth, uint16,
+  ``scale`` (value per metre) in ``<source>/meta.json``; any resolution;
+- ``<root>/bevlab/pv/<source>/<sample_data token>.png``: PV labels (uint8 ids, 255 ignore),
+  ``<source>/classes.json`` = ``{"classes": [names], "to_bev": {name: [BEV classes]}}``.
+
+Frames and conventions: PON's grid lives in the camera frame (x right, y down, z forward),
+so the BEV frame here is the camera frame with its axes renamed (BEV x = camera z,
+BEV y = -camera x, BEV z = -camera y; origin at the camera): ``T_bev_cam`` is that fixed
+permutation, and the grid's z band is relative to the camera (PON's y in [-2, 4] is BEV z
+in [-4, 2]). ``T_world_cam = T_global_ego (ego_pose) @ T_ego_cam (calibrated_sensor)``,
+quaternions (w, x, y, z). A sequence is one scene's CAM_FRONT sample_data in time order
+(keyframes and sweeps); reference frames are the keyframes, target offsets count
+sample_data frames (~12 Hz), clipped at the scene's ends.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import torch
+from PIL import Image
+from torch.utils.data import Dataset
+
+from bevlab.data.encodings import decode_depth, decode_multilabel, read_png
+from bevlab.data.synthetic import TargetConfig, target_frames
+from bevlab.geometry import from_quaternion, scale_intrinsics
+
+TABLES = ("scene", "sample", "sample_data", "calibrated_sensor", "ego_pose", "sensor")
+PON_CLASSES = (
+    "drivable_area", "ped_crossing", "walkway", "carpark", "car", "truck", "bus", "trailer",
+    "construction_vehicle", "pedestrian", "motorcycle", "bicycle", "traffic_cone", "barrier",
+)  # fmt: skip
+SEMI_BEVSEG_KEYFRAMES = 40  # label fractions count keyframes of a 40-keyframe scene
+# camera (x right, y down, z forward) -> PON BEV (x forward, y left, z up)
+T_BEV_CAM = torch.tensor(
+    [[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
+
+
+def pon_scenes(split: str) -> list[str]:
+    """PON's train or val scene names (shipped as data, see ``data/splits/``)."""
+    text = resources.files("bevlab.data").joinpath(f"splits/nuscenes_pon_{split}.txt").read_text()
+    return [s for s in text.split() if s.startswith("scene-")]
+
+
+def missing_dataset(root: Path, version: str, channel: str = "CAM_FRONT") -> list[str]:
+    """The first missing paths of a nuScenes root (empty when it looks complete)."""
+    need = [root / version / f"{t}.json" for t in TABLES] + [root / "samples" / channel]
+    return [str(p) for p in need if not p.exists()]
+
+
+@dataclass
+class Frame:
+    token: str
+    filename: str
+    key: bool
+    T_world_cam: torch.Tensor  # (4, 4)
+    K: torch.Tensor  # (3, 3) at the native image size
+    size: tuple[int, int]  # native (W, H)
+
+
+class NuScenesIndex:
+    """The CAM_FRONT frames of every scene of a nuScenes version, in time order."""
+
+    def __init__(
+        self, root: str | Path, version: str = "v1.0-trainval", channel: str = "CAM_FRONT"
+    ):
+        self.root, self.version = Path(root), version
+        missing = missing_dataset(self.root, version, channel)
+        if missing:
+            raise FileNotFoundError(
+                f"nuScenes not found at {self.root} (version {version}): missing {missing[:4]}; "
+                f"download it from nuscenes.org and set dataset.root, or use "
+                f"dataset=synthetic_nuscenes"
+            )
+        t = {n: self._table(n) for n in TABLES}
+        sensors = {s["token"] for s in t["sensor"] if s["channel"] == channel}
+        calib = {c["token"]: c for c in t["calibrated_sensor"] if c["sensor_token"] in sensors}
+        ego = {e["token"]: e for e in t["ego_pose"]}
+        scene_of = {s["token"]: s["scene_token"] for s in t["sample"]}
+        names = {s["token"]: s["name"] for s in t["scene"]}
+        by_scene: dict[str, list[dict]] = {}
+        for sd in t["sample_data"]:
+            if sd["calibrated_sensor_token"] in calib:
+                by_scene.setdefault(names[scene_of[sd["sample_token"]]], []).append(sd)
+        self.scenes: dict[str, list[Frame]] = {}
+        for name, sds in sorted(by_scene.items()):
+            sds.sort(key=lambda sd: sd["timestamp"])
+            self.scenes[name] = [self._frame(sd, calib, ego) for sd in sds]
+
+    def _table(self, name: str) -> list[dict]:
+        path = self.root / self.version / f"{name}.json"
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError) as e:
+            raise ValueError(f"{path}: unreadable nuScenes table ({e})") from None
+
+    @staticmethod
+    def _frame(sd: dict, calib: dict, ego: dict) -> Frame:
+        c, e = calib[sd["calibrated_sensor_token"]], ego[sd["ego_pose_token"]]
+        T_ego_cam = from_quaternion(torch.tensor(c["rotation"]), torch.tensor(c["translation"]))
+        T_world_ego = from_quaternion(torch.tensor(e["rotation"]), torch.tensor(e["translation"]))
+        return Frame(
+            sd["token"],
+            sd["filename"],
+            bool(sd["is_key_frame"]),
+            T_world_ego @ T_ego_cam,
+            torch.tensor(c["camera_intrinsic"], dtype=torch.float32),
+            (int(sd["width"]), int(sd["height"])),
+        )
+
+
+def _pv_mapping(folder: Path, bev_classes: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
+    """LUT (n_pv + 1, C) bool from PV ids to BEV classes, and valid ids (256,) bool."""
+    path = folder / "classes.json"
+    try:
+        spec = json.loads(path.read_text())
+        classes, to_bev = spec["classes"], spec["to_bev"]
+    except (OSError, ValueError, KeyError) as e:
+        raise ValueError(
+            f"{path}: expected {{'classes': [...], 'to_bev': {{name: [BEV classes]}}}} ({e})"
+        ) from None
+    lut = torch.zeros(256, len(bev_classes), dtype=torch.bool)
+    for i, name in enumerate(classes):
+        for c in to_bev.get(name, []):
+            if c not in bev_classes:
+                raise ValueError(f"{path}: '{name}' maps to unknown BEV class '{c}'")
+            lut[i, bev_classes.index(c)] = True
+    valid = torch.zeros(256, dtype=torch.bool)
+    valid[: len(classes)] = True
+    return lut, valid
+
+
+@dataclass
+class NuScenesSequences(Dataset):
+    """Samples of one PON split (batch keys as ``SyntheticSequences``). ``size`` is the
+    (W, H) images are resized to, with K scaled; depth and PV labels are resized (nearest)
+    to it too."""
+
+    nusc: NuScenesIndex
+    split: str
+    labels_root: Path
+    size: tuple[int, int] = (896, 448)
+    targets: TargetConfig = field(default_factory=TargetConfig)
+    load_bev: bool = True
+    with_targets: bool = True
+    depth_source: str = "metric3d"
+    pv_source: str = "pseudo"
+    seed: int = 0
+    on_error: str = "stop"
+    scenes: list[str] | None = None
+
+    def __post_init__(self) -> None:
+        wanted = self.scenes if self.scenes is not None else pon_scenes(self.split)
+        self.labels_root = Path(self.labels_root)
+        self.index = [
+            (s, k)
+            for s in wanted
+            if s in self.nusc.scenes
+            for k, f in enumerate(self.nusc.scenes[s])
+            if f.key
+        ]
+        if not self.index:
+            raise FileNotFoundError(
+                f"nuScenes at {self.nusc.root}: no CAM_FRONT keyframes of the PON {self.split} "
+                f"scenes (e.g. {wanted[:3]}) in version {self.nusc.version}"
+            )
+        bevlab = self.nusc.root / "bevlab"
+        self.depth_dir = bevlab / "depth" / self.depth_source
+        self.pv_dir = bevlab / "pv" / self.pv_source
+        if self.with_targets:
+            for d, what in ((self.depth_dir, "depth"), (self.pv_dir, "PV labels")):
+                if not d.is_dir():
+                    raise FileNotFoundError(
+                        f"{d}: no precomputed {what} for RendBEV (expected <sample_data "
+                        f"token>.png files, see bevlab.data.nuscenes); the preparation "
+                        f"command (python -m bevlab.data.prepare) is not built yet"
+                    )
+            meta = self.depth_dir / "meta.json"
+            try:
+                self.depth_scale = float(json.loads(meta.read_text())["scale"])
+            except (OSError, ValueError, KeyError) as e:
+                raise ValueError(f"{meta}: expected {{'scale': <value per metre>}} ({e})") from None
+            self._lut, self._pv_ok = _pv_mapping(self.pv_dir, list(PON_CLASSES))
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def select(self, refs: list[tuple[str, int]]) -> NuScenesSequences:
+        """A view restricted to the reference frames ``refs`` ((scene, frame) pairs)."""
+        sub = NuScenesSequences.__new__(NuScenesSequences)
+        sub.__dict__.update(self.__dict__)
+        sub.index = list(refs)
+        return sub
+
+    def _resized(self, path: Path) -> np.ndarray:
+        """A label or depth PNG resized (nearest) to ``size``."""
+        return np.array(Image.fromarray(read_png(path)).resize(self.size, Image.NEAREST))
+
+    def __getitem__(self, i: int) -> dict:
+        if self.on_error == "stop":
+            return self._load(i)
+        try:
+            return self._load(i)
+        except (OSError, ValueError) as e:
+            return {"skipped": str(e)}
+
+    def _image(self, f: Frame) -> torch.Tensor:
+        path = self.nusc.root / f.filename
+        try:
+            with Image.open(path) as im:
+                rgb = np.array(im.convert("RGB").resize(self.size, Image.BILINEAR))
+        except FileNotFoundError:
+            raise FileNotFoundError(f"{path}: file is missing") from None
+        except OSError as e:
+            raise OSError(f"{path}: unreadable or truncated image ({e})") from None
+        return torch.from_numpy(rgb).permute(2, 0, 1).float() / 255.0
+
+    def _load(self, i: int) -> dict:
+        scene, t = self.index[i]
+        frames = self.nusc.scenes[scene]
+        f = frames[t]
+        W, H = self.size
+        K = scale_intrinsics(f.K, W / f.size[0], H / f.size[1])
+        T_world = torch.stack([g.T_world_cam for g in frames])
+        out = {
+            "image": self._image(f),
+            "K": K,
+            "T_bev_cam": T_BEV_CAM.clone(),
+            "meta": {"seq_id": scene, "frame": t, "token": f.token},
+        }
+        if self.with_targets:
+            n = len(frames)
+            tgt = [min(max(t + o, 0), n - 1) for o in self.targets.offsets]
+
+            def depth_of(k: int) -> torch.Tensor:
+                raw = self._resized(self.depth_dir / f"{frames[k].token}.png")
+                return decode_depth(raw, self.depth_scale)
+
+            def pv_of(k: int) -> tuple[torch.Tensor, torch.Tensor]:
+                ids = torch.from_numpy(self._resized(self.pv_dir / f"{frames[k].token}.png")).long()
+                return self._lut[ids].permute(2, 0, 1), self._pv_ok[ids]
+
+            g = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
+            out.update(target_frames(self.targets, T_world, t, tgt, K, depth_of, pv_of, g))
+        if self.load_bev:
+            path = self.labels_root / f"{f.token}.png"
+            labels, valid = decode_multilabel(read_png(path), len(PON_CLASSES), path)
+            out.update(bev_target=labels, bev_valid=valid)
+        return out

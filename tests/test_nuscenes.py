@@ -1,0 +1,124 @@
+"""The nuScenes adapter on a tiny fixture in the native layout."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from bevlab.data.datamodule import NuScenesDataModule
+from bevlab.data.nuscenes import NuScenesIndex, NuScenesSequences, pon_scenes
+from bevlab.data.synthetic import TargetConfig, label_fraction
+from tests.fixtures.nuscenes import FX, KEYFRAMES, SWEEPS, H, W, write_nuscenes
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def nusc_root(tmp_path_factory):
+    return write_nuscenes(tmp_path_factory.mktemp("nuscenes"))
+
+
+def test_pon_split_files():
+    train, val = pon_scenes("train"), pon_scenes("val")
+    assert len(train) == 698 and len(val) == 148 and not set(train) & set(val)
+    assert {"scene-0757", "scene-0796"} <= set(val) and "scene-0061" in train
+
+
+def test_index_orders_the_chain_and_composes_poses(nusc_root):
+    idx = NuScenesIndex(nusc_root, "v1.0-mini")
+    frames = idx.scenes["scene-0061"]
+    assert len(frames) == KEYFRAMES + (KEYFRAMES - 1) * SWEEPS
+    assert [f.key for f in frames[:4]] == [True, False, False, True]
+    T = frames[1].T_world_cam
+    # camera 1.7 m ahead and 1.5 m above the ego, ego at x = 1; the optical axis is global +x
+    assert torch.allclose(T[:3, 3], torch.tensor([2.7, 0.0, 1.5]), atol=1e-5)
+    assert torch.allclose(T[:3, 2], torch.tensor([1.0, 0.0, 0.0]), atol=1e-5)
+
+
+def _ds(root, split="train", **kw):
+    return NuScenesSequences(
+        NuScenesIndex(root, "v1.0-mini"), split, root / "bevlab" / "pon_labels", **kw
+    )
+
+
+def test_sample_image_K_pose_chain_and_labels(nusc_root):
+    ds = _ds(nusc_root, size=(80, 40), targets=TargetConfig(offsets=(-1, 0, 1, 2)))
+    assert len(ds) == KEYFRAMES  # keyframes of the PON-train scene only
+    s = ds[0]
+    assert s["image"].shape == (3, 40, 80)
+    # OpenCV pixel centres: c' = (c + 0.5) * s - 0.5
+    assert torch.allclose(s["K"][0, 0], torch.tensor(FX * 80 / W))
+    assert torch.allclose(s["K"][1, 2], torch.tensor((H / 2 + 0.5) * 40 / H - 0.5))
+    # offsets -1, 0, 1, 2 around the first keyframe: clipped to frames 0, 0, 1, 2
+    assert torch.allclose(s["T_ref_tgt"][:, 2, 3], torch.tensor([0.0, 0.0, 1.0, 2.0]), atol=1e-5)
+    assert s["tgt_depth"].shape == (4, 40, 80) and torch.allclose(
+        s["tgt_depth"], torch.tensor(10.0)
+    )
+    sem, ok = s["tgt_semantics"], s["tgt_valid"]
+    assert sem.shape == (4, 14, 40, 80)
+    assert not ok[:, :10].any() and ok[:, 10:].all()  # top quarter ignored (255)
+    assert sem[0, 4, 30, 60] and sem[0, 0, 30, 10] and not sem[0, 4, 30, 10]  # car right, road left
+    assert s["bev_target"].shape == (14, 196, 200)
+    lab = _ds(nusc_root, with_targets=False)[1]
+    assert lab["bev_target"][4, 10, 100] and not lab["bev_target"][4, 10, 99]
+    assert not lab["bev_valid"][0].any() and lab["bev_valid"][1:].all()
+
+
+def test_label_fraction_counts_40_keyframes_a_scene(nusc_root):
+    ds = _ds(nusc_root, with_targets=False)
+    refs = label_fraction(ds.index, 0.05, "first", frames_per_sequence=40)
+    assert refs == ds.index[:2]  # int(0.05 * 40) = 2 first keyframes
+    assert len(label_fraction(ds.index, 0.40, "first", frames_per_sequence=40)) == KEYFRAMES
+
+
+def test_missing_dataset_names_root_and_what_is_missing(tmp_path):
+    with pytest.raises(
+        FileNotFoundError,
+        match=r"nuScenes not found at .*missing \[.*scene.json.*dataset=synthetic_nuscenes",
+    ):
+        NuScenesIndex(tmp_path, "v1.0-trainval")
+
+
+def test_missing_depth_names_the_folder(nusc_root, tmp_path):
+    import shutil
+
+    root = tmp_path / "n"
+    shutil.copytree(nusc_root, root)
+    shutil.rmtree(root / "bevlab" / "depth")
+    with pytest.raises(FileNotFoundError, match="no precomputed depth for RendBEV"):
+        _ds(root)
+
+
+def test_datamodule_splits(nusc_root):
+    dm = NuScenesDataModule(
+        str(nusc_root),
+        "v1.0-mini",
+        size=(64, 32),
+        mode="supervised",
+        label_fraction=0.05,
+        batch_size=2,
+        num_workers=0,
+    )
+    dm.setup("fit")
+    assert len(dm.train_set) == 2 and len(dm.val_set) == KEYFRAMES
+    batch = next(iter(dm.val_dataloader()))
+    assert batch["bev_target"].shape == (2, 14, 196, 200) and "tgt_semantics" in batch
+
+
+def test_recipe_runs_end_to_end_on_the_fixture(nusc_root, tmp_path):
+    cmd = [
+        sys.executable,
+        str(ROOT / "src" / "train.py"),
+        "+experiment=nuscenes_5pct",
+        "profile=smoke",
+        f"dataset.root={nusc_root}",
+        "dataset.version=v1.0-mini",
+        "dataset.image_size=[64,32]",
+        "ablation/offsets=t-1_t+1",
+        f"paths.output_dir={tmp_path}/out",
+    ]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "finetune" in r.stdout and "val IoU (nuscenes" in r.stdout
