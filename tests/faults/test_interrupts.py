@@ -57,6 +57,7 @@ def _metrics(out):
     return json.loads(next(_run_dir(out).glob("*/metrics.json")).read_text())
 
 
+@pytest.mark.slow  # three training processes
 def test_sigkill_then_rerun_continues_and_matches_an_uninterrupted_run(tmp_path):
     ref = tmp_path / "ref"
     r = subprocess.run(_cmd(tmp_path, ref), cwd=ROOT, capture_output=True, text=True, timeout=600)
@@ -77,7 +78,11 @@ def test_sigkill_then_rerun_continues_and_matches_an_uninterrupted_run(tmp_path)
 
 
 @pytest.mark.parametrize(
-    "sig, code, word", [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 1, "interrupt")]
+    "sig, code, word",
+    [
+        (signal.SIGTERM, 143, "SIGTERM"),
+        pytest.param(signal.SIGINT, 1, "interrupt", marks=pytest.mark.slow),
+    ],
 )
 def test_sigterm_and_ctrl_c_save_a_checkpoint(tmp_path, sig, code, word):
     out = tmp_path / "term"
@@ -93,14 +98,14 @@ def test_sigterm_and_ctrl_c_save_a_checkpoint(tmp_path, sig, code, word):
 
 
 WRITER = """
-import sys
+import json, sys
 from pathlib import Path
-from bevlab.run import write_json
+from bevlab.data.encodings import atomic_write_bytes  # what bevlab.run.write_json calls
 path = Path(sys.argv[1])
 big = {f"k{i}": [float(j) for j in range(200)] for i in range(2000)}
 print("ready", flush=True)
 while True:
-    write_json(path, big)
+    atomic_write_bytes(path, json.dumps(big, indent=1, sort_keys=True).encode())
 """
 
 

@@ -278,6 +278,7 @@ def test_two_workers_share_a_postgresql_study(tmp_path, postgres):
     assert len(_two_workers(tmp_path, postgres)) >= 1
 
 
+@pytest.mark.slow  # two training processes
 def test_hydra_multirun_grid_gives_each_job_a_stable_directory(tmp_path):
     cmd = [
         sys.executable,
