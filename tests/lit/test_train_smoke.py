@@ -127,10 +127,16 @@ def test_every_experiment_composes(name):
 
 def test_real_dataset_missing_says_what_to_do(tmp_path):
     with pytest.raises(
-        ValueError,
-        match=r"expected at .*nuscenes.*cannot read the real nuscenes.*dataset=synthetic_nuscenes",
+        FileNotFoundError,
+        match=r"nuScenes not found at .*nuscenes .*missing \[.*v1.0-trainval.*dataset=synthetic_nuscenes",
     ):
         train(_cfg(tmp_path, ["+experiment=nuscenes_5pct"]), tmp_path)
+    with pytest.raises(
+        ValueError,
+        match=r"expected at .*kitti360.*cannot read the real kitti360.*dataset=synthetic_kitti360",
+    ):
+        train(_cfg(tmp_path, ["+experiment=kitti360_rendbev"]), tmp_path)
+    assert not list(tmp_path.glob("**/checkpoints")), "work started before the data was checked"
 
 
 def test_two_stage_recipe_reuses_pretraining(shared):
