@@ -122,3 +122,19 @@ def test_recipe_runs_end_to_end_on_the_fixture(nusc_root, tmp_path):
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "finetune" in r.stdout and "val IoU (nuscenes" in r.stdout
+
+
+def test_the_official_devkit_loads_the_fixture(nusc_root):
+    nuscenes = pytest.importorskip("nuscenes.nuscenes", reason="nuscenes-devkit not installed")
+    n = nuscenes.NuScenes(version="v1.0-mini", dataroot=str(nusc_root), verbose=False)
+    ours = NuScenesIndex(nusc_root, "v1.0-mini").scenes["scene-0061"]
+    first = n.get("sample", n.scene[0]["first_sample_token"])
+    sd = n.get("sample_data", first["data"]["CAM_FRONT"])
+    assert sd["token"] == ours[0].token and Path(n.get_sample_data_path(sd["token"])).is_file()
+    _, _, K = n.get_sample_data(sd["token"])
+    assert torch.allclose(torch.tensor(K, dtype=torch.float32), ours[0].K)
+    chain, tok = [], sd["token"]
+    while tok:
+        chain.append(tok)
+        tok = n.get("sample_data", tok)["next"]
+    assert chain == [f.token for f in ours]
