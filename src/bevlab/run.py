@@ -390,6 +390,12 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
         trainer.fit(task, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
     except SIGTERMException:
         raise SystemExit(143) from None  # checkpoint saved by SaveOnInterrupt
+    step, epoch = int(trainer.global_step), int(trainer.current_epoch)
+    if "spawn" in str(cfg.trainer.get("strategy", "")):
+        # a spawned fit trains in child processes: take the result from its checkpoint
+        task.load_model_weights(str(last))
+        ck = torch.load(last, map_location="cpu", weights_only=True)
+        step, epoch = int(ck["global_step"]), int(ck["epoch"])
     res = evaluate(cfg, dm, task, "val")
     names, objs = list(cfg.dataset.class_names), list(cfg.dataset.object_classes)
     metrics = flat_metrics(res.pop("model"), names, objs, "val")
@@ -399,8 +405,8 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
     metrics.update(timer.summary(task))
     metrics.update(
         {
-            "step": int(trainer.global_step),
-            "epoch": int(trainer.current_epoch),
+            "step": step,
+            "epoch": epoch,
             "wall_time_s": round(time.time() - t_start, 1),
             "nonfinite_skipped": task.nonfinite_skipped,
             "class_weights": weights,
@@ -417,7 +423,7 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
         },
         names,
         objs,
-        f"val IoU ({cfg.dataset.name}, {mode}, step {trainer.global_step})",
+        f"val IoU ({cfg.dataset.name}, {mode}, step {step})",
     )
     return metrics
 
