@@ -321,3 +321,24 @@ def test_ctrl_c_requeues_the_running_trial(tmp_path):
     p = _worker(path, env)
     assert p.wait(timeout=120) == 0
     assert sorted(set(_log_lines(log))) == ["1.0", "2.0"]
+
+
+def test_multi_objective_study_and_its_pareto_plot(tmp_path, monkeypatch):
+    monkeypatch.setenv("TOY_LOG", str(tmp_path / "log"))
+    path = _toy(
+        tmp_path,
+        params={"x": {"type": "float", "low": 0.0, "high": 4.0}},
+        objective=[
+            {"metric": "score", "direction": "maximize"},
+            {"metric": "x", "direction": "minimize"},
+        ],
+        sampler={"name": "random", "seed": 1},
+        n_trials=3,
+    )
+    spec, _ = load_spec([f"sweep={path}"], tmp_path)
+    study = run_sweep(spec)
+    assert [t.state.name for t in study.trials] == ["COMPLETE"] * 3
+    assert all(len(t.values) == 2 for t in study.trials)
+    out = write_report(study, spec)
+    assert (out / "pareto_front.png").stat().st_size > 1000
+    assert "maximize `score`, minimize `x`" in (out / "trials.md").read_text()
