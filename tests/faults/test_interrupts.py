@@ -12,6 +12,8 @@ from pathlib import Path
 import pytest
 import torch
 
+from tests.helpers import default_sigint
+
 ROOT = Path(__file__).resolve().parents[2]
 STEPS = 24  # smoke: 8 training samples, batch 2 -> 4 steps an epoch
 
@@ -44,7 +46,12 @@ def _ckpt_step(out):
 
 def _start_and_wait_for_checkpoint(tmp_path, out, min_step=4):
     p = subprocess.Popen(
-        _cmd(tmp_path, out), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        _cmd(tmp_path, out),
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        preexec_fn=default_sigint,
     )
     deadline = time.time() + 300
     while _ckpt_step(out) < min_step and p.poll() is None and time.time() < deadline:

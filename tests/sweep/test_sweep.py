@@ -20,6 +20,7 @@ from bevlab.sweep.driver import run_sweep
 from bevlab.sweep.report import write_report
 from bevlab.sweep.spec import SpecError, load_spec
 from bevlab.sweep.storage import open_storage
+from tests.helpers import default_sigint
 
 ROOT = Path(__file__).resolve().parents[2]
 TOY = "tests.sweep.toy:runner"
@@ -171,6 +172,7 @@ def _worker(spec_path, env, *args):
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        preexec_fn=default_sigint,
     )
 
 
