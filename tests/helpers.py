@@ -8,3 +8,18 @@ def default_sigint() -> None:
     starts its jobs with SIGINT ignored, and Python then installs no KeyboardInterrupt
     handler."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def smoke_config(tmp, overrides=(), cache=None):
+    """The training config on the ``smoke`` profile, writing under ``tmp`` (outputs) and
+    ``cache`` (the synthetic datasets; default ``tmp/cache``)."""
+    from bevlab.sweep.trial import compose_train
+
+    return compose_train(
+        [
+            "profile=smoke",
+            f"paths.output_dir={tmp}/out",
+            f"paths.cache_dir={cache or f'{tmp}/cache'}",
+            *overrides,
+        ]
+    )

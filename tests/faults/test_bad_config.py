@@ -3,25 +3,13 @@ a non-finite loss stops with step, term and batch ids, or is skipped and counted
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 
-from bevlab.config import CONF_DIR, register_resolvers
 from bevlab.run import train
-
-register_resolvers()
+from tests.helpers import smoke_config
 
 
 def _cfg(tmp, *overrides):
-    with initialize_config_dir(version_base="1.3", config_dir=str(CONF_DIR)):
-        return compose(
-            "train",
-            overrides=[
-                "profile=smoke",
-                f"paths.output_dir={tmp}/out",
-                f"paths.cache_dir={tmp}/cache",
-                *overrides,
-            ],
-        )
+    return smoke_config(tmp, overrides)
 
 
 @pytest.mark.parametrize(

@@ -9,30 +9,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
 
-from bevlab.config import CONF_DIR, register_resolvers
 from bevlab.data.check import check_dataset
 from bevlab.data.datamodule import collate
 from bevlab.data.encodings import write_png
 from bevlab.data.synthetic import SyntheticSequences, TargetConfig
 from bevlab.run import build_datamodule, train
+from tests.helpers import smoke_config
 
 ROOT = Path(__file__).resolve().parents[2]
-register_resolvers()
 
 
 def _cfg(tmp, *overrides):
-    with initialize_config_dir(version_base="1.3", config_dir=str(CONF_DIR)):
-        return compose(
-            "train",
-            overrides=[
-                "profile=smoke",
-                f"paths.output_dir={tmp}/out",
-                f"paths.cache_dir={tmp}/cache",
-                *overrides,
-            ],
-        )
+    return smoke_config(tmp, overrides)
 
 
 @pytest.fixture(scope="module")

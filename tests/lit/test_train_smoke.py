@@ -9,22 +9,14 @@ from hydra import compose, initialize_config_dir
 
 from bevlab.config import register_resolvers
 from bevlab.run import build_datamodule, train
+from tests.helpers import smoke_config
 
 CONF = str(Path(__file__).resolve().parents[2] / "conf")
 register_resolvers()
 
 
 def _cfg(tmp_path, overrides=()):
-    with initialize_config_dir(version_base="1.3", config_dir=CONF):
-        return compose(
-            "train",
-            overrides=[
-                "profile=smoke",
-                f"paths.output_dir={tmp_path}/out",
-                f"paths.cache_dir={tmp_path.parent}/cache",
-                *overrides,
-            ],
-        )
+    return smoke_config(tmp_path, overrides, cache=f"{tmp_path.parent}/cache")
 
 
 @pytest.fixture(scope="module")

@@ -3,6 +3,7 @@ world (``SyntheticDataModule``) and nuScenes (``NuScenesDataModule``)."""
 
 from __future__ import annotations
 
+import abc
 from pathlib import Path
 
 import lightning as L
@@ -34,7 +35,7 @@ def report_skipped(messages: list[str], where: str) -> None:
         print(f"{where}: skipped {len(messages)} bad sample(s) (data.on_error=skip):\n  {lines}")
 
 
-class BEVDataModule(L.LightningDataModule):
+class BEVDataModule(L.LightningDataModule, abc.ABC):
     """What every dataset shares: modes (rendbev: images + target frames, no BEV labels;
     supervised / finetune: the labelled fraction with BEV labels), the label-fraction
     rule, val/test with BEV labels (and the reference frame's depth and PV labels for the
@@ -69,9 +70,9 @@ class BEVDataModule(L.LightningDataModule):
         self.batch_size, self.num_workers = batch_size, num_workers
         self.seed, self.max_val_samples, self.on_error = seed, max_val_samples, on_error
 
+    @abc.abstractmethod
     def make_split(self, split: str, targets: TargetConfig, train: bool):
         """The dataset of ``split``: for training in this mode (``train``), or for evaluation."""
-        raise NotImplementedError
 
     def has_split(self, split: str) -> bool:
         return True

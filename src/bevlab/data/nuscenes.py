@@ -36,7 +36,7 @@ from PIL import Image
 from torch.utils.data import Dataset
 
 from bevlab.data.encodings import decode_depth, decode_multilabel, read_png
-from bevlab.data.synthetic import TargetConfig, target_frames
+from bevlab.data.synthetic import TargetConfig, load_or_skip, target_frames
 from bevlab.geometry import from_quaternion, scale_intrinsics
 
 TABLES = ("scene", "sample", "sample_data", "calibrated_sensor", "ego_pose", "sensor")
@@ -212,12 +212,7 @@ class NuScenesSequences(Dataset):
         return np.array(Image.fromarray(read_png(path)).resize(self.size, Image.NEAREST))
 
     def __getitem__(self, i: int) -> dict:
-        if self.on_error == "stop":
-            return self._load(i)
-        try:
-            return self._load(i)
-        except (OSError, ValueError) as e:
-            return {"skipped": str(e)}
+        return load_or_skip(self._load, i, self.on_error)
 
     def _image(self, f: Frame) -> torch.Tensor:
         path = self.nusc.root / f.filename

@@ -57,6 +57,17 @@ class TargetConfig:
                 raise ValueError(f"ablation.{k}: expected >= 0, got {getattr(self, k)}")
 
 
+def load_or_skip(load: Callable[[int], dict], i: int, on_error: str) -> dict:
+    """Sample ``load(i)``; with ``on_error='skip'``, a sample whose files are missing or bad
+    becomes ``{"skipped": "<file>: <problem>"}`` (``collate`` drops it and lists it)."""
+    if on_error == "stop":
+        return load(i)
+    try:
+        return load(i)
+    except (OSError, ValueError) as e:
+        return {"skipped": str(e)}
+
+
 def target_frames(
     targets: TargetConfig,
     T_world: torch.Tensor,
@@ -159,14 +170,7 @@ class SyntheticSequences(Dataset):
         return self._pv_lut[ids], valid
 
     def __getitem__(self, i: int) -> dict:
-        """One sample; with ``on_error='skip'``, a sample whose files are missing or bad
-        becomes ``{"skipped": "<file>: <problem>"}`` (``collate`` drops it)."""
-        if self.on_error == "stop":
-            return self._load(i)
-        try:
-            return self._load(i)
-        except (OSError, ValueError) as e:
-            return {"skipped": str(e)}
+        return load_or_skip(self._load, i, self.on_error)
 
     def _load(self, i: int) -> dict:
         seq_id, t = self.index[i]
