@@ -86,7 +86,7 @@ def check_job(cfg: DictConfig) -> None:
     naming the config key and what was expected."""
     if cfg.mode not in ("rendbev", "supervised", "finetune"):
         raise ValueError(f"mode: expected rendbev, supervised or finetune, got '{cfg.mode}'")
-    bev_grid(cfg)
+    grid = bev_grid(cfg)
     TargetConfig(**OmegaConf.to_container(cfg.ablation.targets, resolve=True))
     if not 0.0 < cfg.ablation.label_fraction <= 1.0:
         raise ValueError(
@@ -105,9 +105,8 @@ def check_job(cfg: DictConfig) -> None:
         value = OmegaConf.select(cfg, key, default="stop")
         if value not in allowed:
             raise ValueError(f"{key}: expected one of {allowed}, got '{value}'")
-    grid, C = bev_grid(cfg), len(names)
     for t in cfg.loss.terms.values():
-        instantiate(t.term, _partial_=True)(num_classes=C)
+        instantiate(t.term, _partial_=True)(num_classes=len(names))
     if cfg.mode == "rendbev":
         instantiate(cfg.renderer, _partial_=True)(grid=grid, multilabel=cfg.dataset.multilabel)
 
