@@ -22,7 +22,7 @@ from bevlab.data.datamodule import (
     report_skipped,
 )
 from bevlab.data.encodings import atomic_write_bytes
-from bevlab.data.synthetic import TargetConfig
+from bevlab.data.synthetic import TargetConfig, check_label_fraction
 from bevlab.geometry import BEVGrid
 from bevlab.lit.callbacks import StepTimer, Visualiser
 from bevlab.lit.checkpointing import AtomicCheckpointIO, SaveOnInterrupt
@@ -88,10 +88,7 @@ def check_job(cfg: DictConfig) -> None:
         raise ValueError(f"mode: expected rendbev, supervised or finetune, got '{cfg.mode}'")
     grid = bev_grid(cfg)
     TargetConfig(**OmegaConf.to_container(cfg.ablation.targets, resolve=True))
-    if not 0.0 < cfg.ablation.label_fraction <= 1.0:
-        raise ValueError(
-            f"ablation.label_fraction: expected a value in (0, 1], got {cfg.ablation.label_fraction}"
-        )
+    check_label_fraction(cfg.ablation.label_fraction)
     names = list(cfg.dataset.class_names)
     for c in cfg.dataset.object_classes:
         if c not in names:

@@ -12,7 +12,12 @@ from torch.utils.data import DataLoader
 
 from bevlab.data.nuscenes import SEMI_BEVSEG_KEYFRAMES, NuScenesIndex, NuScenesSequences
 from bevlab.data.sampler import EpochShuffleSampler
-from bevlab.data.synthetic import SyntheticSequences, TargetConfig, label_fraction
+from bevlab.data.synthetic import (
+    SyntheticSequences,
+    TargetConfig,
+    check_label_fraction,
+    label_fraction,
+)
 from bevlab.world.generate import cache_root, generate
 from bevlab.world.spec import DatasetSpec
 
@@ -62,10 +67,7 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
             raise ValueError(f"data.batch_size: expected >= 1, got {batch_size}")
         self.mode = mode
         self.targets = TargetConfig(**(targets or {}))
-        if not 0.0 < label_fraction <= 1.0:
-            raise ValueError(
-                f"ablation.label_fraction: expected a value in (0, 1], got {label_fraction}"
-            )
+        check_label_fraction(label_fraction)
         self.fraction, self.fraction_rule = label_fraction, fraction_rule
         self.batch_size, self.num_workers = batch_size, num_workers
         self.seed, self.max_val_samples, self.on_error = seed, max_val_samples, on_error

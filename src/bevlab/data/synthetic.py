@@ -245,6 +245,11 @@ class SyntheticSequences(Dataset):
         return out
 
 
+def check_label_fraction(fraction: float) -> None:
+    if not 0.0 < fraction <= 1.0:
+        raise ValueError(f"ablation.label_fraction: expected a value in (0, 1], got {fraction}")
+
+
 def label_fraction(
     refs: list[tuple[str, int]],
     fraction: float,
@@ -259,8 +264,7 @@ def label_fraction(
     as Semi-BEVseg counts for nuScenes (40 keyframes a scene: 5 % -> 2). ``random``: a
     seeded random subset of the same size overall.
     """
-    if not 0.0 < fraction <= 1.0:
-        raise ValueError(f"label fraction must be in (0, 1], got {fraction}")
+    check_label_fraction(fraction)
     by_seq: dict[str, list[int]] = {}
     for s, k in refs:
         by_seq.setdefault(s, []).append(k)

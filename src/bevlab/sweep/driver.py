@@ -59,8 +59,6 @@ def load_study(spec: SweepSpec, create: bool = True) -> optuna.Study:
             f"study '{spec.study_name}' in {spec.storage or spec.study_dir} was created with "
             f"directions {have}, the spec asks for {directions}: use another study_name"
         )
-    study.set_user_attr("objectives", [o.metric for o in spec.objectives])
-    study.set_user_attr("params", [p.name for p in spec.params])
     return study
 
 
