@@ -11,6 +11,10 @@ dataset:
       train: {towns: 200, sequences_per_town: 6}
       val: {towns: 20, sequences_per_town: 5}
       test: {towns: 20, sequences_per_town: 5}
+net:                # the papers' widths (Simple-BEV: 128 image channels, ResNet-18 decoder)
+  image_channels: 128
+  voxel_channels: 64
+  bev_width: 64
 data:
   batch_size: 8
   num_workers: 8

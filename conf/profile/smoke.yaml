@@ -19,7 +19,11 @@ data:
   batch_size: 2
   num_workers: 0
   max_val_samples: 4
-model:
-  backbone: resnet18
-  feat_channels: 16
+net:
+  image_channels: 16
+  voxel_channels: 8
   bev_width: 16
+model:
+  encoder:
+    backbone: resnet18
+    out_indices: [1, 2, 3]

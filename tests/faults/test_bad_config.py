@@ -54,9 +54,7 @@ def test_checkpoint_of_another_model_lists_the_mismatch(tmp_path):
     train(_cfg(tmp_path), run)
     ck = run / "checkpoints" / "last.ckpt"
     with pytest.raises(ValueError, match="does not match the model config: missing"):
-        train(
-            _cfg(tmp_path, "mode=finetune", f"init_ckpt={ck}", "model.bev_width=8"), tmp_path / "b"
-        )
+        train(_cfg(tmp_path, "mode=finetune", f"init_ckpt={ck}", "net.bev_width=8"), tmp_path / "b")
 
 
 def _nan_after(n):

@@ -69,7 +69,7 @@ def test_train_smoke_writes_metrics_and_resumes(shared):
         ["mode=supervised"],
         ["renderer=volumetric_step", "renderer.samples=4"],
         ["renderer=volumetric_world", "renderer.samples=4"],
-        ["model.lifting_frame=camera"],
+        ["model.view_transformer.frame=camera"],
     ],
 )
 def test_configs_run_on_smoke(shared, overrides):
@@ -99,6 +99,19 @@ def test_finetune_needs_and_loads_checkpoint(shared):
     assert m["step"] == 4
     with pytest.raises(ValueError, match="init_ckpt"):
         train(_cfg(shared / "f", ["mode=finetune"]), shared)
+
+
+@pytest.mark.parametrize("model", ["skyeye", "lss"])  # simple_bev: the default of every test
+def test_every_model_trains_in_every_mode(shared, model):
+    pre = shared / f"m_{model}"
+    pre.mkdir()
+    assert train(_cfg(pre, [f"model={model}"]), pre)["step"] == 4
+    ckpt = f"init_ckpt={pre}/checkpoints/last.ckpt"
+    for mode in (["mode=supervised"], ["mode=finetune", ckpt, "ablation.label_fraction=0.5"]):
+        run = shared / f"m_{model}_{mode[0][5:]}"
+        run.mkdir()
+        m = train(_cfg(run, [f"model={model}", *mode]), run)
+        assert m["step"] == 4 and 0.0 <= m["val/mIoU"] <= 1.0
 
 
 EXPERIMENTS = sorted(p.stem for p in (Path(CONF) / "experiment").glob("*.yaml"))
