@@ -2,6 +2,7 @@
 # Table 3.10: depth from the large depth model (emulated Metric3D v2 large).
 defaults:
   - override /dataset: kitti360
+  - override /model: skyeye
 
 experiment: depth_large
 mode: rendbev

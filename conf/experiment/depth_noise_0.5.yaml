@@ -2,6 +2,7 @@
 # Table 3.10: large depth model plus additive Gaussian noise, sigma 0.5 m.
 defaults:
   - override /dataset: kitti360
+  - override /model: skyeye
 
 experiment: depth_noise_0.5
 mode: rendbev

@@ -2,6 +2,7 @@
 # Table 3.10: depth from the small depth model (emulated Metric3D v2 small).
 defaults:
   - override /dataset: kitti360
+  - override /model: skyeye
 
 experiment: depth_small
 mode: rendbev

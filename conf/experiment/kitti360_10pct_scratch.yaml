@@ -2,6 +2,7 @@
 # Table 3.7: supervised from scratch on 10 % of the BEV labels.
 defaults:
   - override /dataset: kitti360
+  - override /model: skyeye
 
 experiment: kitti360_10pct_scratch
 mode: supervised

@@ -2,6 +2,7 @@
 # Tables 3.5/3.7: RendBEV pretraining, then fine-tuning on 50 % of the BEV labels.
 defaults:
   - override /dataset: kitti360
+  - override /model: skyeye
 
 experiment: kitti360_50pct
 stages:                # pretraining is found by its stable run directory and reused

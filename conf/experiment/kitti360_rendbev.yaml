@@ -2,6 +2,7 @@
 # Table 3.2: KITTI-360, no BEV labels (RendBEV with depth-based rendering).
 defaults:
   - override /dataset: kitti360
+  - override /model: skyeye
 
 experiment: kitti360_rendbev
 mode: rendbev

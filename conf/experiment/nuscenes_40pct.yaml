@@ -2,6 +2,7 @@
 # Tables 3.4/3.6: RendBEV pretraining, then fine-tuning on 40 % of the BEV labels.
 defaults:
   - override /dataset: nuscenes
+  - override /model: skyeye
 
 experiment: nuscenes_40pct
 stages:                # pretraining is found by its stable run directory and reused

@@ -2,6 +2,7 @@
 # Table 3.6: supervised from scratch on 5 % of the BEV labels.
 defaults:
   - override /dataset: nuscenes
+  - override /model: skyeye
 
 experiment: nuscenes_5pct_scratch
 mode: supervised

@@ -2,6 +2,7 @@
 # Table 3.1: nuScenes, no BEV labels (RendBEV with depth-based rendering).
 defaults:
   - override /dataset: nuscenes
+  - override /model: skyeye
 
 experiment: nuscenes_rendbev
 mode: rendbev

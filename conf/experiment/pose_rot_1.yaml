@@ -2,6 +2,7 @@
 # Table 3.11: rotation noise sigma 1 degrees per axis per target frame.
 defaults:
   - override /dataset: kitti360
+  - override /model: skyeye
   - override /ablation/pose_noise: rot_1
 
 experiment: pose_rot_1

@@ -2,6 +2,7 @@
 # Table 3.12: ground-truth PV semantics as rendering targets.
 defaults:
   - override /dataset: kitti360
+  - override /model: skyeye
 
 experiment: pv_gt
 mode: rendbev

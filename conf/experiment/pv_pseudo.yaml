@@ -2,6 +2,7 @@
 # Table 3.12: PV pseudolabels (emulated segmenter) as rendering targets.
 defaults:
   - override /dataset: kitti360
+  - override /model: skyeye
 
 experiment: pv_pseudo
 mode: rendbev

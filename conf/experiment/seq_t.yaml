@@ -2,6 +2,7 @@
 # Table 3.8 (sequence ablation): t' = t.
 defaults:
   - override /dataset: kitti360
+  - override /model: skyeye
   - override /ablation/offsets: t
 
 experiment: seq_t

@@ -2,6 +2,7 @@
 # Table 3.9: Simple-BEV from scratch on 10 % of the BEV labels.
 defaults:
   - override /dataset: kitti360
+  - override /model: simple_bev
 
 experiment: simplebev_kitti360_10pct_scratch
 mode: supervised

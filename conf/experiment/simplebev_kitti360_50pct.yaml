@@ -2,6 +2,7 @@
 # Table 3.9: Simple-BEV, RendBEV pretraining then 50 % of the BEV labels.
 defaults:
   - override /dataset: kitti360
+  - override /model: simple_bev
 
 experiment: simplebev_kitti360_50pct
 stages:                # pretraining is found by its stable run directory and reused

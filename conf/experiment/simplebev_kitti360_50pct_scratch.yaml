@@ -2,6 +2,7 @@
 # Table 3.9: Simple-BEV from scratch on 50 % of the BEV labels.
 defaults:
   - override /dataset: kitti360
+  - override /model: simple_bev
 
 experiment: simplebev_kitti360_50pct_scratch
 mode: supervised

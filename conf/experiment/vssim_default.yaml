@@ -2,6 +2,7 @@
 # Table 4.2: Simple-BEV trained (supervised) on the Default viewpoint, tested on all 8.
 defaults:
   - override /dataset: vssim
+  - override /model: simple_bev
 
 experiment: vssim_default
 mode: supervised

@@ -3,6 +3,7 @@
 # sequence), tested on the seen ones (4.3) and on the unseen pitched ones (4.4).
 defaults:
   - override /dataset: vssim
+  - override /model: simple_bev
 
 experiment: vssim_mix
 mode: supervised

@@ -6,8 +6,12 @@ run (these machines are noisy). Figures so far:
       depth, BEV ground truth and mask) at 192x96 px and a 64x64 BEV, one thread;
     * depth renderer vs a bare ``grid_sample`` of the same points and channels
       (throughput ratio, forward + backward);
-    * Simple-BEV lifting vs a bare 4-D ``grid_sample`` on precomputed coordinates.
-The training-step split, scaling slopes and model latency tables are not built yet.
+    * Simple-BEV lifting vs a bare 4-D ``grid_sample`` on precomputed coordinates;
+    * every model of ``conf/model``: parameters, inference latency at batch 1 and peak
+      memory at the ``quick`` sizes (synthetic nuScenes-like world, CPU widths) and the
+      ``full`` sizes (nuScenes as in the thesis: 896x448 px, 200x196 BEV, the papers'
+      backbones and widths), each in a fresh process so that peaks do not mix.
+The training-step split and scaling slopes are not built yet.
 """
 
 from __future__ import annotations
@@ -15,7 +19,10 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import resource
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -91,11 +98,11 @@ def bench_depth_renderer(device: str, sync) -> dict:
 
 
 def bench_lifting(device: str, sync) -> dict:
-    from bevlab.models.lifting import VoxelLifting
+    from bevlab.models.lifting import VoxelLifting, project_points
 
     grid = BEVGrid(x=(1.0, 51.0), y=(25.0, -25.0), resolution=0.25)  # 200 x 200
     B, C, Hf, Wf = 4, 128, 28, 50
-    lift = VoxelLifting(grid, 8).to(device)
+    lift = VoxelLifting(grid, C, 8).to(device)
     feats = torch.randn(B, C, Hf, Wf, device=device, requires_grad=True)
     K = intrinsics_from_hfov(64.0, 4 * Wf, 4 * Hf).to(device).expand(B, 3, 3)
     T = CameraMount(height=1.5).T_bev_cam().to(device).expand(B, 4, 4)
@@ -103,7 +110,8 @@ def bench_lifting(device: str, sync) -> dict:
     def ours():
         lift(feats, K, T, (4 * Hf, 4 * Wf)).sum().backward()
 
-    coords = torch.rand(B, 8 * 200, 200, 2, device=device) * 2 - 1
+    # the same coordinates, precomputed: the ratio is the overhead of projecting per call
+    coords = project_points(lift.voxels, K, T, (4 * Hf, 4 * Wf))[0].view(B, 8 * 200, 200, 2)
 
     def bare():
         F.grid_sample(feats, coords, align_corners=False).sum().backward()
@@ -117,13 +125,105 @@ def bench_lifting(device: str, sync) -> dict:
     }
 
 
+MODELS = ("simple_bev", "skyeye", "lss")
+SIZES = {"quick": ["profile=quick"], "full": ["profile=full", "dataset=nuscenes"]}
+
+
+def bench_one_model(name: str, size: str, device: str) -> dict:
+    """Latency (s, batch 1, inference) and peak memory (MiB) of one model; meant to run
+    alone in its process (``--one-model name:size``). On CPU the memory is the rise of the
+    process' peak resident set during inference over its value with the model built
+    (activations and workspace); on CUDA it is the peak allocated (weights included)."""
+    from hydra.utils import instantiate
+
+    from bevlab.run import bev_grid
+    from bevlab.sweep.trial import compose_train
+
+    cfg = compose_train([f"model={name}", *SIZES[size]])
+    grid = bev_grid(cfg)
+    d = cfg.dataset
+    W, H = tuple(d.image_size) if "image_size" in d else (d.world.width, d.world.height)
+    model = instantiate(cfg.model, _partial_=True)(grid=grid, num_classes=len(d.class_names))
+    model = model.to(device).eval()
+    image = torch.rand(1, 3, H, W, device=device)
+    K = intrinsics_from_hfov(64.0, W, H).to(device)[None]
+    T = CameraMount(height=1.5).T_bev_cam().to(device)[None]
+    sync = torch.cuda.synchronize if device == "cuda" else (lambda: None)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    if device == "cuda":
+        torch.cuda.reset_peak_memory_stats()
+    with torch.inference_mode():
+        t = timed(lambda: model(image, K, T), repeats=5, warmup=1, sync=sync)
+    peak = (
+        torch.cuda.max_memory_allocated() / 2**20
+        if device == "cuda"
+        else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - before
+    )
+    return {
+        "latency_s": t,
+        "peak_mib": peak,
+        "params_m": sum(p.numel() for p in model.parameters()) / 1e6,
+        "input": f"{W}x{H} -> {grid.shape[0]}x{grid.shape[1]}",
+        "backbone": cfg.model.encoder.backbone,
+    }
+
+
+def bench_models(device: str) -> dict:
+    out = {}
+    for name in MODELS:
+        for size in SIZES:
+            r = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "bevlab.bench",
+                    "--device",
+                    device,
+                    "--one-model",
+                    f"{name}:{size}",
+                ],
+                capture_output=True,
+                text=True,
+                check=False,
+            )
+            if r.returncode:
+                raise RuntimeError(f"benchmark of model={name} at {size}: {r.stderr[-2000:]}")
+            for k, v in json.loads(r.stdout.strip().splitlines()[-1]).items():
+                out[f"model/{name}/{size}/{k}"] = v
+            print(f"model {name} {size}: {out[f'model/{name}/{size}/latency_s']:.3f} s", flush=True)
+    return out
+
+
+def model_table(res: dict) -> list[str]:
+    lines = [
+        "",
+        "| model | size | input -> BEV | backbone | params (M) | latency b=1 (s) | forward peak (MiB) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name in MODELS:
+        for size in SIZES:
+            r = {
+                k.split("/")[-1]: v for k, v in res.items() if k.startswith(f"model/{name}/{size}/")
+            }
+            lines.append(
+                f"| {name} | {size} | {r['input']} | {r['backbone']} | {r['params_m']:.1f} "
+                f"| {r['latency_s']:.3f} | {r['peak_mib']:.0f} |"
+            )
+    return lines
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description="bevlab benchmarks")
     p.add_argument("--device", default="cpu")
     p.add_argument("--out", default="bench/results.json")
+    p.add_argument("--one-model", help="name:size, internal: one model's figures as JSON")
     a = p.parse_args(argv)
     if a.device == "cuda" and not torch.cuda.is_available():
         raise SystemExit("--device cuda: no CUDA device is available on this machine")
+    if a.one_model:
+        name, size = a.one_model.split(":")
+        print(json.dumps(bench_one_model(name, size, a.device)))
+        return
     sync = torch.cuda.synchronize if a.device == "cuda" else (lambda: None)
     res = {
         "device": torch.cuda.get_device_name()
@@ -135,6 +235,7 @@ def main(argv=None) -> None:
     torch.set_num_threads(res["threads"])
     res.update(bench_depth_renderer(a.device, sync))
     res.update(bench_lifting(a.device, sync))
+    res.update(bench_models(a.device))
     out = Path(a.out)
     atomic_write_bytes(out, json.dumps(res, indent=1).encode())
     lines = [
@@ -144,6 +245,7 @@ def main(argv=None) -> None:
         f"| depth renderer throughput / bare grid_sample | {res['render/throughput_vs_grid_sample']:.2f} | >= 0.8 |",
         f"| lifting cost / bare grid_sample | {res['lifting/cost_vs_grid_sample']:.2f} | <= 1.1 |",
     ]
+    lines += model_table(res)
     atomic_write_bytes(out.with_suffix(".md"), ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))
 
