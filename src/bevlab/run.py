@@ -70,8 +70,8 @@ def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> BEVD
             f"the synthetic twin with dataset=synthetic_{cfg.dataset.kind}"
         )
     world = OmegaConf.to_container(cfg.dataset.world, resolve=True)
-    if rig is not None:
-        world.update(rig=rig, splits={"val": world["splits"]["val"]})
+    if rig is not None:  # a fixed viewpoint: no random rigs of training
+        world.update(rig=rig, splits={"val": world["splits"]["val"]}, rig_sampler=None)
     return SyntheticDataModule(
         world=world,
         cache_dir=cfg.paths.cache_dir,

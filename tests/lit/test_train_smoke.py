@@ -185,3 +185,12 @@ def test_viewpoint_evaluation_reports_each_rig(shared):
     for r in rigs:
         assert 0.0 <= m[f"viewpoint/{r}/mIoU"] <= 1.0
     assert m["viewpoint/vssim_default/mIoU"] != m["viewpoint/vssim_pitch_p10/mIoU"]
+
+
+def test_viewpoint_evaluation_uses_the_fixed_rig_not_the_random_ones(tmp_path):
+    cfg = _cfg(tmp_path, ["+experiment=vssim_random", "dataset=synthetic_vssim"])
+    train_dm = build_datamodule(cfg, "supervised")
+    assert train_dm.spec.rig_sampler is not None
+    dm = build_datamodule(cfg, "supervised", rig="heldout_yaw_p10")
+    assert dm.spec.rig_sampler is None and dm.spec.camera_rig().mount.yaw == 10.0
+    assert list(dm.spec.splits) == ["val"]

@@ -40,6 +40,18 @@ RIGS: dict[str, CameraRig] = {
     "kitti360_front": CameraRig(
         "kitti360_front", width=256, height=68, hfov=103.8, mount=CameraMount(height=1.55)
     ),
+    # held out from every training setting of the viewpoint study (Default, the mix, and
+    # RigSampler's default ranges except pitch +7, which lies inside its pitch range)
+    "heldout_yaw_p10": CameraRig("heldout_yaw_p10", **_VS, mount=CameraMount(height=_TOP, yaw=10.0)),
+    "heldout_yaw_m10": CameraRig(
+        "heldout_yaw_m10", **_VS, mount=CameraMount(height=_TOP, yaw=-10.0)
+    ),
+    "heldout_height_p08": CameraRig(
+        "heldout_height_p08", **_VS, mount=CameraMount(height=_TOP + 0.8)
+    ),
+    "heldout_pitch_p7": CameraRig(
+        "heldout_pitch_p7", **_VS, mount=CameraMount(height=_TOP, pitch=7.0)
+    ),
 }
 VSSIM_VIEWPOINTS = tuple(k for k in RIGS if k.startswith("vssim_"))
 
