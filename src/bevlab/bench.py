@@ -125,15 +125,45 @@ def bench_lifting(device: str, sync) -> dict:
     }
 
 
+def rss_mib() -> float:
+    """Current resident set size of this process (MiB), from /proc (Linux)."""
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * resource.getpagesize() / 2**20
+
+
+def peak_rss_rise(fn, interval: float = 0.001) -> float:
+    """The highest rise (MiB) of the resident set over its value before ``fn()``, polled
+    every ``interval`` seconds by a thread while ``fn`` runs (torch ops release the GIL)."""
+    import gc
+    import threading
+
+    gc.collect()
+    base, peak, done = rss_mib(), [0.0], threading.Event()
+
+    def poll():
+        while not done.is_set():
+            peak[0] = max(peak[0], rss_mib() - base)
+            time.sleep(interval)
+
+    t = threading.Thread(target=poll, daemon=True)
+    t.start()
+    try:
+        fn()
+    finally:
+        done.set()
+        t.join()
+    return max(peak[0], rss_mib() - base)
+
+
 MODELS = ("simple_bev", "skyeye", "lss")
 SIZES = {"quick": ["profile=quick"], "full": ["profile=full", "dataset=nuscenes"]}
 
 
 def bench_one_model(name: str, size: str, device: str) -> dict:
     """Latency (s, batch 1, inference) and peak memory (MiB) of one model; meant to run
-    alone in its process (``--one-model name:size``). On CPU the memory is the rise of the
-    process' peak resident set during inference over its value with the model built
-    (activations and workspace); on CUDA it is the peak allocated (weights included)."""
+    alone in its process (``--one-model name:size``). On CPU the memory is the highest
+    rise of the resident set during the first inference (activations and workspace;
+    ``peak_rss_rise``); on CUDA the peak allocated then (weights included)."""
     from hydra.utils import instantiate
 
     from bevlab.run import bev_grid
@@ -149,16 +179,14 @@ def bench_one_model(name: str, size: str, device: str) -> dict:
     K = intrinsics_from_hfov(64.0, W, H).to(device)[None]
     T = CameraMount(height=1.5).T_bev_cam().to(device)[None]
     sync = torch.cuda.synchronize if device == "cuda" else (lambda: None)
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    if device == "cuda":
-        torch.cuda.reset_peak_memory_stats()
     with torch.inference_mode():
+        if device == "cuda":
+            model(image, K, T)
+            sync()
+            peak = torch.cuda.max_memory_allocated() / 2**20
+        else:  # the first call: later ones reuse memory the allocator kept
+            peak = peak_rss_rise(lambda: model(image, K, T))
         t = timed(lambda: model(image, K, T), repeats=5, warmup=1, sync=sync)
-    peak = (
-        torch.cuda.max_memory_allocated() / 2**20
-        if device == "cuda"
-        else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - before
-    )
     return {
         "latency_s": t,
         "peak_mib": peak,
