@@ -6,6 +6,9 @@ defaults:
 
 experiment: vssim_default
 mode: supervised
+model:
+  view_transformer:
+    frame: camera      # the original Simple-BEV: a camera-aligned voxel grid (the thesis' setting)
 dataset:
   world:
     rig: vssim_default

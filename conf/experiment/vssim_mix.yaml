@@ -7,6 +7,9 @@ defaults:
 
 experiment: vssim_mix
 mode: supervised
+model:
+  view_transformer:
+    frame: camera      # the original Simple-BEV: a camera-aligned voxel grid (the thesis' setting)
 dataset:
   world:
     rig: [vssim_default, vssim_bottom, vssim_top_left, vssim_roll_p5]
