@@ -23,6 +23,7 @@ STD = (0.229, 0.224, 0.225)
 
 
 def conv_bn_relu(cin: int, cout: int, k: int = 3) -> nn.Sequential:
+    """k x k convolution (same size, no bias), BatchNorm, ReLU; used by every model part."""
     return nn.Sequential(
         nn.Conv2d(cin, cout, k, padding=k // 2, bias=False),
         nn.BatchNorm2d(cout),

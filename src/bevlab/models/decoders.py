@@ -17,6 +17,8 @@ import torch.nn.functional as F
 from timm.models.resnet import BasicBlock
 from torch import nn
 
+from bevlab.models.backbones import conv_bn_relu
+
 
 def stage(cin: int, cout: int, stride: int, blocks: int = 2, dilation: int = 1) -> nn.Sequential:
     down = (
@@ -79,9 +81,7 @@ class ResNetUNetDecoder(nn.Module):
 class ResidualDecoder(nn.Module):
     def __init__(self, in_channels: int, width: int = 64, dilations: Sequence[int] = (1, 2, 4, 1)):
         super().__init__()
-        self.proj = nn.Sequential(
-            nn.Conv2d(in_channels, width, 1, bias=False), nn.BatchNorm2d(width), nn.ReLU(True)
-        )
+        self.proj = conv_bn_relu(in_channels, width, 1)
         self.blocks = nn.Sequential(
             *(BasicBlock(width, width, dilation=d, first_dilation=d) for d in dilations)
         )

@@ -18,6 +18,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from bevlab.geometry import BEVGrid
+from bevlab.models.backbones import conv_bn_relu
 from bevlab.models.lifting import (
     check_frame,
     depth_range_of,
@@ -48,14 +49,9 @@ class DepthWeightedLifting(nn.Module):
         super().__init__()
         self.grid, self.z_bins, self.frame = grid, z_bins, check_frame(frame)
         self.depth_bins, self.depth_range = depth_bins, depth_range_of(grid, depth_range)
-        self.reduce = nn.Sequential(
-            nn.Conv2d(in_channels, channels, 1, bias=False), nn.BatchNorm2d(channels), nn.ReLU(True)
-        )
+        self.reduce = conv_bn_relu(in_channels, channels, 1)
         self.depth_head = nn.Sequential(
-            nn.Conv2d(in_channels, in_channels, 3, padding=1, bias=False),
-            nn.BatchNorm2d(in_channels),
-            nn.ReLU(True),
-            nn.Conv2d(in_channels, depth_bins, 1),
+            *conv_bn_relu(in_channels, in_channels), nn.Conv2d(in_channels, depth_bins, 1)
         )
         self.refine = nn.Sequential(*(conv3d_bn_relu(channels) for _ in range(conv3d_layers)))
         self.out_channels = channels

@@ -42,7 +42,9 @@ RIGS: dict[str, CameraRig] = {
     ),
     # held out from every training setting of the viewpoint study (Default, the mix, and
     # RigSampler's default ranges except pitch +7, which lies inside its pitch range)
-    "heldout_yaw_p10": CameraRig("heldout_yaw_p10", **_VS, mount=CameraMount(height=_TOP, yaw=10.0)),
+    "heldout_yaw_p10": CameraRig(
+        "heldout_yaw_p10", **_VS, mount=CameraMount(height=_TOP, yaw=10.0)
+    ),
     "heldout_yaw_m10": CameraRig(
         "heldout_yaw_m10", **_VS, mount=CameraMount(height=_TOP, yaw=-10.0)
     ),
