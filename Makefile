@@ -38,7 +38,7 @@ preview: $(STAMP)
 	$(PY) -m bevlab.world.preview $(ARGS)
 
 reproduce-tables: $(STAMP)
-	@echo "reproduce-tables: not built yet (the report package, issue 'make reproduce-tables', is missing)" >&2; exit 2
+	$(PY) -m bevlab.report --profile $(PROFILE) $(ARGS)
 
 sweep: $(STAMP)
 	$(PY) src/sweep.py sweep=$(SWEEP) $(ARGS)

@@ -1,7 +1,7 @@
 # @package _global_
 # Table 3.10: large depth model plus additive Gaussian noise, sigma 0.5 m.
 defaults:
-  - override /dataset: kitti360
+  - override /dataset: nuscenes
   - override /model: skyeye
 
 experiment: depth_noise_0.5

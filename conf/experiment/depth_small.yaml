@@ -1,7 +1,7 @@
 # @package _global_
 # Table 3.10: depth from the small depth model (emulated Metric3D v2 small).
 defaults:
-  - override /dataset: kitti360
+  - override /dataset: nuscenes
   - override /model: skyeye
 
 experiment: depth_small

@@ -1,7 +1,7 @@
 # @package _global_
 # Table 3.11: translation noise sigma 0.1 m per target frame.
 defaults:
-  - override /dataset: kitti360
+  - override /dataset: nuscenes
   - override /model: skyeye
   - override /ablation/pose_noise: trans_0.1
 

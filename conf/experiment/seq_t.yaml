@@ -1,7 +1,7 @@
 # @package _global_
 # Table 3.8 (sequence ablation): t' = t.
 defaults:
-  - override /dataset: kitti360
+  - override /dataset: nuscenes
   - override /model: skyeye
   - override /ablation/offsets: t
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import resource
 import time
 from pathlib import Path
 
@@ -272,10 +273,12 @@ def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict
     build_datamodule(cfg, "rendbev")  # fails early on an unavailable dataset
     ckpt = cfg.get("pretrained_ckpt")
     metrics: dict = {}
+    stage_dirs: dict[str, str] = {}  # written to stages.json: where each stage trained
     for name, overrides in cfg.stages.items():
         stage = stage_config(cfg, overrides)
         if stage.mode == "rendbev":
             if ckpt:
+                stage_dirs[name] = str(Path(ckpt).parent.parent)
                 continue  # pretraining given by path
             stage_dir = pretrain_dir(stage)
             if not (stage_dir / "metrics.json").is_file():
@@ -283,13 +286,7 @@ def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict
                 OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
                 train_stage(stage, stage_dir)
             ckpt = str(stage_dir / "checkpoints" / "last.ckpt")
-            metrics.update(
-                {
-                    f"{name}/{k}": v
-                    for k, v in json.loads((stage_dir / "metrics.json").read_text()).items()
-                    if k.startswith("val/")
-                }
-            )
+            metrics.update(stage_metrics(name, json.loads((stage_dir / "metrics.json").read_text())))
         else:
             if stage.mode == "finetune":
                 OmegaConf.update(stage, "init_ckpt", ckpt, force_add=True)
@@ -297,12 +294,19 @@ def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict
             stage_dir.mkdir(parents=True, exist_ok=True)
             OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
             final = train_stage(stage, stage_dir, callbacks)
-            metrics.update({f"{name}/{k}": v for k, v in final.items() if k.startswith("val/")})
+            metrics.update(stage_metrics(name, final))
             metrics.update(
                 {k: v for k, v in final.items() if k.startswith("val/") or k in ("step", "epoch")}
             )
+        stage_dirs[name] = str(stage_dir)
+    write_json(run_dir / "stages.json", stage_dirs)
     write_json(run_dir / "metrics.json", metrics)
     return metrics
+
+
+def stage_metrics(name: str, metrics: dict) -> dict:
+    """A stage's scalar metrics under ``<stage>/`` (``pretrain/val/mIoU``, ``pretrain/epoch``)."""
+    return {f"{name}/{k}": v for k, v in metrics.items() if not isinstance(v, dict)}
 
 
 def stage_config(cfg: DictConfig, overrides) -> DictConfig:
@@ -405,6 +409,7 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
             "epoch": epoch,
             "wall_time_s": round(time.time() - t_start, 1),
             "nonfinite_skipped": task.nonfinite_skipped,
+            **peak_memory(),
             "class_weights": weights,
         }
     )
@@ -422,6 +427,15 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
         f"val IoU ({cfg.dataset.name}, {mode}, step {step})",
     )
     return metrics
+
+
+def peak_memory() -> dict[str, float]:
+    """High-water marks of this process: resident memory (MiB) and, on CUDA, the memory
+    allocated by torch (MiB)."""
+    out = {"peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
+    if torch.cuda.is_available():
+        out["peak_gpu_mib"] = round(torch.cuda.max_memory_allocated() / 2**20, 1)
+    return out
 
 
 def evaluate_job(cfg: DictConfig, run_dir: Path) -> dict:

@@ -1,4 +1,0 @@
-# @package ablation.targets
-# Table 3.11: rotation noise, sigma 1 degrees per axis per target frame.
-pose_trans_sigma: 0.0
-pose_rot_sigma: 1

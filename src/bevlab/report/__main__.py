@@ -1,0 +1,89 @@
+"""``python -m bevlab.report [--profile quick] [--tables 3.1,4.2] [--no-train] [overrides]``
+(``make reproduce-tables PROFILE=...``): run the matrix of every results table (finished
+runs are reused, unfinished ones resumed), then write ``reports/<profile>/``: ``tables.md``
+(thesis and bevlab numbers side by side, data source, runs with wall time and hardware,
+the trend check), one CSV per table and the figures. Extra arguments are training
+overrides given to every run (e.g. ``trainer.accelerator=gpu``)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from bevlab.config import register_resolvers
+from bevlab.report import figures, matrix, tables, trends, values, write
+
+
+def select(ids: str | None) -> list[tables.Table]:
+    if not ids:
+        return list(tables.TABLES) + [tables.COMPUTE]
+    return [tables.by_id(i.strip()) for i in ids.split(",") if i.strip()]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bevlab.report", description=__doc__)
+    ap.add_argument("--profile", default="quick", help="smoke | quick | full")
+    ap.add_argument("--tables", default=None, help="comma-separated table ids (default: all)")
+    ap.add_argument("--out", default="reports", help="reports root (reports/<profile>/)")
+    ap.add_argument("--no-train", action="store_true", help="only write what finished runs give")
+    ap.add_argument("overrides", nargs="*", help="training overrides for every run")
+    args = ap.parse_args(argv)
+    register_resolvers()
+    t0 = time.time()
+    chosen = select(args.tables)
+    extra = tuple(args.overrides)
+    datasets = {r.dataset or t.dataset for t in chosen for r in t.rows if r.run is not None}
+    sources = {d: matrix.data_source(d, extra) for d in sorted(datasets)}
+    jobs = matrix.plan(chosen, args.profile, sources, extra)
+    status = matrix.run_all(jobs, train=not args.no_train)
+
+    out = Path(args.out) / args.profile
+    out.mkdir(parents=True, exist_ok=True)
+    res: dict[str, list[values.RowValues]] = {}
+    sections = [
+        f"# bevlab: the thesis' results tables ({args.profile} profile)",
+        f"Written {time.strftime('%Y-%m-%d %H:%M')} by `make reproduce-tables PROFILE={args.profile}`"
+        f"{' ' + ' '.join(extra) if extra else ''}. Thesis rows are the thesis' numbers; bevlab "
+        "rows are measured here. A bevlab row with a note and no numbers is a path bevlab has "
+        "not built, or a run that has not finished.",
+    ]
+    for t in chosen:
+        if t is tables.COMPUTE:
+            rows = values.compute_values(t, jobs)
+            sections.append(write.compute_section(t, rows))
+            write.write_csv(
+                out / "table_3_3.csv",
+                list(rows[0]) if rows else [],
+                [list(r.values()) for r in rows],
+            )
+            continue
+        rows = values.table_values(t, jobs, status)
+        res[t.id] = rows
+        sections.append(write.table_section(t, rows, sources[t.dataset], jobs))
+        write.write_csv(
+            out / f"table_{t.id.replace('.', '_')}.csv",
+            write.header(t),
+            [write.cells(t, r) for r in rows],
+        )
+    made = [figures.label_fraction_figure(res, out), figures.viewpoint_figure(res, out)]
+    qual_job = next((j for r, j in jobs.items() if r.experiment == "nuscenes_5pct"), None)
+    if qual_job is not None:
+        made.append(figures.qualitative_figure(qual_job.run_dir, out))
+    sections.append("Figures: " + ", ".join(f"`{p.name}`" for p in made if p is not None) + ".")
+    sections.append(write.runs_section(jobs, status))
+    sections.append(
+        write.trends_section(trends.check_trends(res, "bevlab"), trends.check_trends(res, "thesis"))
+    )
+    sections.append(f"Wall time of this invocation: {matrix.format_duration(time.time() - t0)}.")
+    (out / "tables.md").write_text("\n\n".join(sections) + "\n")
+    failed = [j.name for r, j in jobs.items() if status.get(r) == "failed"]
+    print(
+        f"[report] wrote {out / 'tables.md'} ({len(chosen)} tables, {len(jobs)} runs"
+        f"{f', {len(failed)} failed' if failed else ''})"
+    )
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,172 @@
+"""The report's figures (PNG): mIoU vs label fraction (Fig. 3.1 style), seen / unseen
+viewpoint bars (Fig. 4.7 style), and qualitative BEVs of a few val samples: RGB, ground
+truth, IPM, depth unprojection, RendBEV (Fig. 3.6 style)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bevlab.report.values import RowValues  # noqa: E402
+
+Results = dict[str, list[RowValues]]
+
+
+def _means(rows: list[RowValues], method: str, source: str, groups: list[str]) -> list[float]:
+    by = {r.group: r.mean for r in rows if r.method == method and r.source == source}
+    return [by.get(g) if by.get(g) is not None else np.nan for g in groups]
+
+
+def label_fraction_figure(res: Results, out: Path) -> Path:
+    """Tables 3.6 and 3.7 as curves: from scratch vs RendBEV pretraining, bevlab (solid)
+    and the thesis (dashed)."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, tid, groups, name in (
+        (axes[0], "3.6", ["5", "10", "20", "40"], "nuScenes"),
+        (axes[1], "3.7", ["1", "10", "50"], "KITTI-360"),
+    ):
+        x = [float(g) for g in groups]
+        for method, colour in (("from scratch", "tab:blue"), ("RendBEV (M3D v2)", "tab:orange")):
+            for source, style in (("bevlab", "-o"), ("thesis", "--x")):
+                ax.plot(
+                    x,
+                    _means(res.get(tid, []), method, source, groups),
+                    style,
+                    color=colour,
+                    label=f"{method} ({source})",
+                )
+        ax.set_xscale("log")
+        ax.set_xticks(x, groups)
+        ax.set_xlabel("BEV labels (%)")
+        ax.set_ylabel("mIoU (%)")
+        ax.set_title(f"Table {tid}: {name}")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "label_fraction.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def viewpoint_figure(res: Results, out: Path) -> Path:
+    """Seen (left) and unseen (right) viewpoints: the Default-trained model, the mixed model
+    and bevlab's random-rig model (bars, bevlab), the thesis' two models (markers)."""
+    seen, unseen = (
+        ["Default", "Bottom", "Top-Left", "Roll"],
+        ["Pitch --", "Pitch -", "Pitch +", "Pitch ++"],
+    )
+    models = (
+        ("Default-trained", "4.2", "4.2"),
+        ("mixed", "4.3", "4.4"),
+        ("random rigs + gravity (bevlab)", "4.2-random", "4.2-random"),
+    )
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for ax, names, title, col in (
+        (axes[0], seen, "seen in mixed training", 1),
+        (axes[1], unseen, "unseen", 2),
+    ):
+        x = np.arange(len(names))
+        for k, (label, t_seen, t_unseen) in enumerate(models):
+            tid = t_seen if col == 1 else t_unseen
+            rows = res.get(tid, [])
+            ours = [
+                next((r.mean for r in rows if r.method == n and r.source == "bevlab"), None)
+                for n in names
+            ]
+            ax.bar(
+                x + (k - 1) * 0.27,
+                [np.nan if v is None else v for v in ours],
+                0.27,
+                label=f"{label}, bevlab",
+            )
+            if k < 2:
+                paper = [
+                    next((r.mean for r in rows if r.method == n and r.source == "thesis"), None)
+                    for n in names
+                ]
+                ax.plot(
+                    x + (k - 1) * 0.27,
+                    [np.nan if v is None else v for v in paper],
+                    "k^v"[k],
+                    label=f"{label}, thesis",
+                )
+        ax.set_xticks(x, names)
+        ax.set_title(title)
+        ax.set_ylabel("mIoU (%)")
+        ax.grid(axis="y", alpha=0.3)
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "viewpoints.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def qualitative_figure(run_dir: Path, out: Path, samples: int = 3) -> Path | None:
+    """RGB / ground truth / IPM / depth unprojection / RendBEV of the first val samples,
+    from the RendBEV pretraining of a fine-tuning run (``stages.json``); None when that
+    run has not finished."""
+    import torch
+    from omegaconf import OmegaConf
+
+    from bevlab.models.baselines import IPM, DepthUnprojection
+    from bevlab.run import bev_grid, build_datamodule, build_task
+    from bevlab.world.preview import bev_image
+
+    stages = run_dir / "stages.json"
+    if not stages.is_file():
+        return None
+    stage_dir = Path(json.loads(stages.read_text())["pretrain"])
+    ckpt = stage_dir / "checkpoints" / "last.ckpt"
+    if not ckpt.is_file():
+        return None
+    cfg = OmegaConf.load(stage_dir / "config.yaml")
+    dm = build_datamodule(cfg, "rendbev")
+    dm.prepare_data()
+    dm.setup("validate")
+    task = build_task(cfg, "rendbev")
+    task.load_model_weights(str(ckpt))
+    task.eval()
+    grid, C, ml = bev_grid(cfg), len(cfg.dataset.class_names), cfg.dataset.multilabel
+    batch = next(iter(dm.val_dataloader()))
+    n = min(samples, len(batch["meta"]))
+    with torch.no_grad():
+        pv, pv_valid = batch["tgt_semantics"][:, 0], batch["tgt_valid"][:, 0]
+        preds = {
+            "IPM": IPM(grid, C, ml)(pv, pv_valid, batch["K"], batch["T_bev_cam"]),
+            "depth unprojection": DepthUnprojection(grid, C, ml, cfg.eval.unproj_coarse)(
+                pv, pv_valid, batch["tgt_depth"][:, 0], batch["K"], batch["T_bev_cam"]
+            ),
+            "RendBEV": task.model(batch["image"], batch["K"], batch["T_bev_cam"]),
+        }
+    cols = ["RGB", "ground truth", *preds]
+    fig, axes = plt.subplots(n, len(cols), figsize=(2.6 * len(cols), 2.4 * n), squeeze=False)
+    for i in range(n):
+        valid = batch["bev_valid"][i]
+        panels = [
+            batch["image"][i].permute(1, 2, 0).clamp(0, 1).numpy(),
+            bev_image(batch["bev_target"][i], valid, C, ml, 160),
+        ]
+        for p in preds.values():
+            lab = (p[i] > 0) if ml else p[i].argmax(0)
+            panels.append(bev_image(lab, valid, C, ml, 160))
+        for ax, img, title in zip(axes[i], panels, cols):
+            ax.imshow(img)
+            ax.set_axis_off()
+            if i == 0:
+                ax.set_title(title, fontsize=9)
+    fig.suptitle(
+        f"{cfg.dataset.name}: val samples (ground-truth FoV and occlusion mask applied)", fontsize=9
+    )
+    fig.tight_layout()
+    path = out / "qualitative.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,197 @@
+"""The run matrix of reproduce-tables: the unique training jobs of the tables, their data
+source, their stable directories, and running them one after the other.
+
+A job's directory is ``<outputs>/report/runs/<experiment>-<config hash>``: the hash of the
+composed, resolved config (``bevlab.config.config_hash``), so a finished run is found again
+by any later invocation, an interrupted one resumes from its last checkpoint, and a
+changed config (code, profile, overrides) gets a new directory: only what changed reruns.
+Each job runs ``src/train.py`` in a child process (the command a user would type), its
+output in ``train.log``; ``report_run.json`` records the command, exit status, wall time,
+peak resident memory of the child and the hardware.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from bevlab.config import CONF_DIR, config_hash
+from bevlab.report.tables import Run, Table
+from bevlab.sweep.trial import compose_train
+
+TRAIN_SCRIPT = CONF_DIR.parent / "src" / "train.py"
+PROFILES = ("smoke", "quick", "full")
+REAL_READERS = ("nuscenes",)  # the real datasets bevlab can read (data/ adapters)
+NAMES = {"nuscenes": "nuScenes", "kitti360": "KITTI-360", "vssim": "VS-Sim"}
+
+
+@dataclass(frozen=True)
+class DataSource:
+    dataset: str  # the thesis' dataset: nuscenes | kitti360 | vssim
+    overrides: tuple[str, ...]  # () for the real data, else ("dataset=synthetic_<name>",)
+    caption: str
+
+
+def data_source(dataset: str, overrides: tuple[str, ...] = ()) -> DataSource:
+    """The real dataset when its root (``dataset.root``) is present and bevlab reads it,
+    otherwise its synthetic twin; the caption says which and why."""
+    cfg = compose_train([f"dataset={dataset}", *overrides])
+    root, name = Path(cfg.dataset.root), NAMES[dataset]
+    twin = (f"dataset=synthetic_{dataset}",)
+    if root.is_dir() and dataset in REAL_READERS:
+        return DataSource(dataset, (), f"real {name} ({cfg.dataset.root})")
+    why = (
+        f"{name} is present at {cfg.dataset.root} but bevlab has no reader for it yet"
+        if root.is_dir()
+        else f"no {name} at {cfg.dataset.root}"
+    )
+    return DataSource(dataset, twin, f"synthetic {name}-like world ({why})")
+
+
+@dataclass
+class Job:
+    run: Run
+    overrides: list[str]  # everything after src/train.py
+    cfg: DictConfig
+    run_dir: Path
+    tables: list[str] = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return " ".join([f"+experiment={self.run.experiment}", *self.run.overrides])
+
+    def metrics(self) -> dict | None:
+        f = self.run_dir / "metrics.json"
+        return json.loads(f.read_text()) if f.is_file() else None
+
+    def record(self) -> dict | None:
+        f = self.run_dir / "report_run.json"
+        return json.loads(f.read_text()) if f.is_file() else None
+
+
+def plan(
+    tables: list[Table], profile: str, sources: dict[str, DataSource], extra: tuple[str, ...] = ()
+) -> dict[Run, Job]:
+    """The unique jobs of ``tables`` (a run shown by several tables is one job), in order."""
+    if profile not in PROFILES:
+        raise ValueError(f"PROFILE: expected one of {PROFILES}, got '{profile}'")
+    jobs: dict[Run, Job] = {}
+    for t in tables:
+        for row in t.rows:
+            if row.run is None:
+                continue
+            if row.run not in jobs:
+                ds = sources[row.dataset or t.dataset]
+                overrides = [
+                    f"+experiment={row.run.experiment}",
+                    *ds.overrides,
+                    f"profile={profile}",
+                    *row.run.overrides,
+                    *extra,
+                ]
+                cfg = compose_train(overrides)
+                run_dir = (
+                    Path(cfg.paths.output_dir)
+                    / "report"
+                    / "runs"
+                    / f"{row.run.experiment}-{config_hash(cfg)}"
+                )
+                jobs[row.run] = Job(row.run, overrides, cfg, run_dir)
+            if t.id not in jobs[row.run].tables:
+                jobs[row.run].tables.append(t.id)
+    return jobs
+
+
+def hardware() -> str:
+    import torch
+
+    cpu = f"{os.cpu_count()} CPU cores ({platform.machine()})"
+    if torch.cuda.is_available():
+        return f"{torch.cuda.get_device_name(0)}, {cpu}"
+    return cpu
+
+
+def execute(job: Job) -> dict:
+    """Train ``job`` in a child process; returns (and saves) its ``report_run.json``."""
+    job.run_dir.mkdir(parents=True, exist_ok=True)
+    cmd = [
+        sys.executable,
+        str(TRAIN_SCRIPT),
+        *job.overrides,
+        f"hydra.run.dir={job.run_dir}",
+        "trainer.progress_bar=false",
+    ]
+    t0 = time.time()
+    with open(job.run_dir / "train.log", "w") as log:
+        p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=CONF_DIR.parent)
+        _, status, usage = os.wait4(p.pid, 0)
+    p.returncode = os.waitstatus_to_exitcode(status)
+    rec = {
+        "command": " ".join(["python src/train.py", *job.overrides]),
+        "returncode": p.returncode,
+        "wall_time_s": round(time.time() - t0, 1),
+        "peak_rss_mib": round(usage.ru_maxrss / 1024, 1),  # Linux: KiB
+        "hardware": hardware(),
+        "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
+    }
+    (job.run_dir / "report_run.json").write_text(json.dumps(rec, indent=1))
+    return rec
+
+
+def log_tail(job: Job, lines: int = 6) -> str:
+    f = job.run_dir / "train.log"
+    if not f.is_file():
+        return ""
+    return "\n".join(f.read_text(errors="replace").splitlines()[-lines:])
+
+
+def run_all(jobs: dict[Run, Job], train: bool = True, echo=print) -> dict[Run, str]:
+    """Run every unfinished job in order (one line per start and finish, with the ETA of
+    the matrix); a failed job is reported and the matrix goes on. Returns each job's
+    status: ``done``, ``reused``, ``failed`` or ``not run yet`` (``train=False``)."""
+    status: dict[Run, str] = {}
+    todo = [j for j in jobs.values() if j.metrics() is None]
+    for j in jobs.values():
+        if j.metrics() is not None:
+            status[j.run] = "reused"
+    echo(f"[report] {len(jobs)} runs: {len(jobs) - len(todo)} finished before, {len(todo)} to run")
+    spent: list[float] = []
+    for i, job in enumerate(todo, 1):
+        if not train:
+            status[job.run] = "not run yet"
+            continue
+        eta = (
+            f", ETA of the matrix {format_duration(sum(spent) / len(spent) * (len(todo) - i + 1))}"
+            if spent
+            else ""
+        )
+        echo(
+            f"[report] run {i}/{len(todo)} started: {job.name} (tables {', '.join(job.tables)}{eta})"
+        )
+        rec = execute(job)
+        spent.append(rec["wall_time_s"])
+        ok = rec["returncode"] == 0 and job.metrics() is not None
+        status[job.run] = "done" if ok else "failed"
+        echo(
+            f"[report] run {i}/{len(todo)} {'finished' if ok else 'FAILED'}: {job.name} in "
+            f"{format_duration(rec['wall_time_s'])}"
+            + (
+                ""
+                if ok
+                else f" (exit {rec['returncode']}; {job.run_dir / 'train.log'}):\n{log_tail(job)}"
+            )
+        )
+    return status
+
+
+def format_duration(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
