@@ -286,7 +286,9 @@ def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict
                 OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
                 train_stage(stage, stage_dir)
             ckpt = str(stage_dir / "checkpoints" / "last.ckpt")
-            metrics.update(stage_metrics(name, json.loads((stage_dir / "metrics.json").read_text())))
+            metrics.update(
+                stage_metrics(name, json.loads((stage_dir / "metrics.json").read_text()))
+            )
         else:
             if stage.mode == "finetune":
                 OmegaConf.update(stage, "init_ckpt", ckpt, force_add=True)

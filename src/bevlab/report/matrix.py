@@ -29,6 +29,9 @@ from bevlab.sweep.trial import compose_train
 
 TRAIN_SCRIPT = CONF_DIR.parent / "src" / "train.py"
 PROFILES = ("smoke", "quick", "full")
+# What the matrix adds to a profile. quick: 200 steps per run (the quick profile trains 500)
+# so that the 33 runs fit 3 hours on a 2-core CPU (about 1.1 s per step at quick sizes).
+MATRIX_OVERRIDES = {"smoke": (), "quick": ("trainer.max_steps=200",), "full": ()}
 REAL_READERS = ("nuscenes",)  # the real datasets bevlab can read (data/ adapters)
 NAMES = {"nuscenes": "nuScenes", "kitti360": "KITTI-360", "vssim": "VS-Sim"}
 
@@ -94,6 +97,7 @@ def plan(
                     f"+experiment={row.run.experiment}",
                     *ds.overrides,
                     f"profile={profile}",
+                    *MATRIX_OVERRIDES[profile],
                     *row.run.overrides,
                     *extra,
                 ]

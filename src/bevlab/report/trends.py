@@ -59,17 +59,22 @@ def _split_mean(table: Table, r: RowValues) -> tuple[float, float]:
 
 
 def beats_baselines(res: Results, src: str) -> tuple[bool, str]:
+    """RendBEV's mean above both baselines', and its gain over the better baseline larger on
+    objects than on layout, as a ratio (the baselines' object IoU is small in absolute terms)."""
     ok, parts = True, []
-    for tid, ours in (("3.1", "RendBEV (M3D v2)"), ("3.2", "RendBEV (M3D v2)")):
+    for tid in ("3.1", "3.2"):
         t = by_id(tid)
-        r = _row(res, tid, ours, src)
-        best = max((_row(res, tid, b, src) for b in ("IPM", "Depth Unproj.")), key=lambda x: x.mean)
+        r = _row(res, tid, "RendBEV (M3D v2)", src)
+        base = [_row(res, tid, b, src) for b in ("IPM", "Depth Unproj.")]
         lay_r, obj_r = _split_mean(t, r)
-        lay_b, obj_b = _split_mean(t, best)
-        ok &= r.mean > best.mean and (obj_r - obj_b) > (lay_r - lay_b)
+        lay_b = max(_split_mean(t, b)[0] for b in base)
+        obj_b = max(_split_mean(t, b)[1] for b in base)
+        best = max(b.mean for b in base)
+        gain_obj, gain_lay = obj_r / max(obj_b, 1e-6), lay_r / max(lay_b, 1e-6)
+        ok &= r.mean > best and gain_obj > gain_lay
         parts.append(
-            f"{tid}: RendBEV {r.mean:.1f} vs best baseline ({best.method}) {best.mean:.1f}; "
-            f"margin on objects {obj_r - obj_b:+.1f}, on layout {lay_r - lay_b:+.1f}"
+            f"{tid}: RendBEV {r.mean:.1f} vs better baseline {best:.1f}; objects {obj_r:.1f} vs "
+            f"{obj_b:.1f} (x{gain_obj:.2f}), layout {lay_r:.1f} vs {lay_b:.1f} (x{gain_lay:.2f})"
         )
     return ok, "; ".join(parts)
 

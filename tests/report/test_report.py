@@ -1,0 +1,272 @@
+"""reproduce-tables: the tables' layouts against the thesis' CSVs, the run matrix (shared
+runs are the same config), the values and trends, and the smoke matrix end to end."""
+
+import json
+import re
+
+import pytest
+from omegaconf import OmegaConf
+
+from bevlab.config import result_defining
+from bevlab.report import matrix, tables, trends, values
+from bevlab.report.__main__ import main
+from bevlab.report.tables import Run, Table
+from bevlab.run import stage_config
+from tests.helpers import smoke_config
+
+ALL = [*tables.TABLES, tables.COMPUTE]
+
+
+@pytest.mark.parametrize("table", tables.TABLES, ids=lambda t: t.id)
+def test_layout_matches_the_thesis_table(table):
+    """Columns (and their order), mean and delta columns, and the rows of each table are
+    the thesis' own: every thesis row is declared, every declared thesis row exists."""
+    paper = values.paper_rows(table)
+    head = list(paper[0])
+    extra = ["Δ"] if table.extra in ("delta", "drop") else []
+    assert head == ["group", "method", *[h for h, _ in table.columns], table.mean, *extra]
+    declared = [(r.group, r.method) for r in table.rows if not r.bevlab]
+    in_paper = [(p["group"], p["method"]) for p in paper]
+    if any(r.bevlab for r in table.rows):  # bevlab tables reuse a thesis table's rows
+        assert {(r.group, r.method) for r in table.rows} >= set(in_paper)
+    else:
+        assert declared == in_paper
+
+
+def test_compute_profile_layout():
+    paper = values.paper_rows(tables.COMPUTE)
+    assert list(paper[0]) == ["group", "method", "Peak Mem.", "Epochs", "Time", "BS"]
+    assert [p["method"] for p in paper] == [r.method for r in tables.COMPUTE.rows]
+
+
+def test_class_columns_are_the_datasets_classes(tmp_path):
+    for t in tables.TABLES:
+        cfg = smoke_config(tmp_path, [f"dataset=synthetic_{t.dataset}"])
+        names = list(cfg.dataset.class_names)
+        assert all(c in names for _, c in t.columns), t.id
+
+
+def _pretrain(name: str, dataset: str, tmp_path) -> dict:
+    cfg = smoke_config(tmp_path, [f"+experiment={name}", f"dataset=synthetic_{dataset}"])
+    stage = stage_config(cfg, cfg.stages.pretrain)
+    return _comparable(stage)
+
+
+def _comparable(cfg) -> dict:
+    d = result_defining(cfg)
+    for k in ("experiment", "stages", "pretrained_ckpt", "init_ckpt"):
+        d.pop(k, None)
+    return d
+
+
+@pytest.mark.parametrize(
+    "standalone, staged, dataset",
+    [
+        ("seq_t-1_t+6", "nuscenes_5pct", "nuscenes"),
+        ("depth_large", "nuscenes_5pct", "nuscenes"),
+        ("nuscenes_rendbev", "nuscenes_5pct", "nuscenes"),
+        ("pv_pseudo", "kitti360_1pct", "kitti360"),
+        ("kitti360_rendbev", "kitti360_1pct", "kitti360"),
+        ("simplebev_kitti360_0pct", "simplebev_kitti360_1pct", "kitti360"),
+    ],
+)
+def test_rows_read_from_a_pretraining_are_the_recipe_they_stand_for(
+    tmp_path, standalone, staged, dataset
+):
+    """A row that shows a fine-tuning recipe's pretraining in place of a standalone recipe
+    (one run instead of two) is only right if both train the same thing."""
+    alone = smoke_config(tmp_path, [f"+experiment={standalone}", f"dataset=synthetic_{dataset}"])
+    assert _comparable(alone) == _pretrain(staged, dataset, tmp_path)
+
+
+def test_pose_noise_rows_combine_translation_and_rotation(tmp_path):
+    cfg = smoke_config(
+        tmp_path, ["+experiment=pose_trans_0.5_rot_2.5", "dataset=synthetic_nuscenes"]
+    )
+    assert (cfg.ablation.targets.pose_trans_sigma, cfg.ablation.targets.pose_rot_sigma) == (
+        0.5,
+        2.5,
+    )
+    assert cfg.dataset.multilabel  # Table 3.11 is on nuScenes
+
+
+def _sources(tmp_path):
+    return {
+        d: matrix.data_source(d, (f"paths.data_dir={tmp_path}/none",))
+        for d in ("nuscenes", "kitti360", "vssim")
+    }
+
+
+def test_plan_shares_runs_and_uses_the_synthetic_twin_without_data(tmp_path):
+    sources = _sources(tmp_path)
+    assert sources["nuscenes"].overrides == ("dataset=synthetic_nuscenes",)
+    assert "no nuScenes at" in sources["nuscenes"].caption
+    jobs = matrix.plan(ALL, "smoke", sources, (f"paths.output_dir={tmp_path}/out",))
+    runs = [r.run for t in ALL for r in t.rows if r.run]
+    assert set(jobs) == set(runs) and len(jobs) < len(runs)  # shared runs are one job
+    assert jobs[Run("nuscenes_5pct")].tables == ["3.1", "3.4", "3.6", "3.8", "3.10", "3.11", "3.3"]
+    assert len({j.run_dir for j in jobs.values()}) == len(jobs)
+    for j in jobs.values():
+        assert j.cfg.profile.name == "smoke"
+        assert j.cfg.dataset.kind == "synthetic"
+        assert re.fullmatch(rf"{re.escape(j.run.experiment)}-[0-9a-f]{{10}}", j.run_dir.name)
+    with pytest.raises(ValueError, match="PROFILE: expected one of"):
+        matrix.plan(ALL, "fast", sources)
+
+
+def test_present_but_unreadable_dataset_says_so(tmp_path):
+    (tmp_path / "data" / "kitti360").mkdir(parents=True)
+    src = matrix.data_source("kitti360", (f"paths.data_dir={tmp_path}/data",))
+    assert src.overrides == ("dataset=synthetic_kitti360",)
+    assert "present at" in src.caption and "no reader" in src.caption
+
+
+def _fake_job(tmp_path, run: Run, metrics: dict) -> matrix.Job:
+    d = tmp_path / run.experiment
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "metrics.json").write_text(json.dumps(metrics))
+    return matrix.Job(run, [], OmegaConf.create({"data": {"batch_size": 8}}), d)
+
+
+def _metrics(prefix: str, table: Table, miou: float) -> dict:
+    out = {f"{prefix}/mIoU": miou}
+    out.update({f"{prefix}/IoU/{c}": miou for _, c in table.columns})
+    return out
+
+
+def test_delta_is_against_from_scratch_of_the_same_fraction(tmp_path):
+    t = tables.by_id("3.7")
+    jobs = {}
+    for k, f in enumerate(tables.KITTI360_FRACTIONS):
+        jobs[Run(f"kitti360_{f}pct_scratch")] = _fake_job(
+            tmp_path, Run(f"kitti360_{f}pct_scratch"), _metrics("val", t, 0.2 + 0.1 * k)
+        )
+        jobs[Run(f"kitti360_{f}pct")] = _fake_job(
+            tmp_path, Run(f"kitti360_{f}pct"), _metrics("val", t, 0.3 + 0.05 * k)
+        )
+    rows = values.table_values(t, jobs, {})
+    ours = {(r.group, r.method): r for r in rows if r.source == "bevlab"}
+    assert ours[("1", "RendBEV (M3D v2)")].extra == pytest.approx(10.0)
+    assert ours[("10", "RendBEV (M3D v2)")].extra == pytest.approx(5.0)
+    assert ours[("50", "RendBEV (M3D v2)")].extra == pytest.approx(0.0)
+    assert ours[("1", "from scratch")].extra is None
+    assert ours[("1", "RendBEV (BtS)")].values == [None] * 8  # not built: no numbers
+    thesis = {(r.group, r.method): r for r in rows if r.source == "thesis"}
+    assert (
+        thesis[("1", "RendBEV (M3D v2)")].mean == 33.7
+        and thesis[("1", "RendBEV (M3D v2)")].extra == 12.1
+    )
+
+
+def test_missing_metric_and_missing_run_are_named(tmp_path):
+    t = tables.by_id("3.1")
+    job = _fake_job(tmp_path, Run("nuscenes_5pct"), _metrics("pretrain/val", t, 0.1))
+    rows = values.table_values(t, {Run("nuscenes_5pct"): job}, {})
+    ours = [r for r in rows if r.source == "bevlab"]
+    assert "no pretrain/baseline/IPM/mIoU" in ours[0].status
+    assert ours[2].mean == pytest.approx(10.0)
+    (job.run_dir / "metrics.json").unlink()
+    rows = values.table_values(t, {Run("nuscenes_5pct"): job}, {Run("nuscenes_5pct"): "failed"})
+    assert [r.status for r in rows if r.source == "bevlab"] == ["failed"] * 3
+
+
+def _thesis_results(tmp_path) -> dict:
+    empty = {}
+    for t in tables.TABLES:
+        for r in t.rows:
+            if r.run and r.run not in empty:
+                empty[r.run] = matrix.Job(r.run, [], None, tmp_path / "none")
+    return {t.id: values.table_values(t, empty, {}) for t in tables.TABLES}
+
+
+def test_every_trend_holds_on_the_thesis_numbers(tmp_path):
+    """The checks read the tables as the thesis does: on its own numbers, each trend holds."""
+    found = trends.check_trends(_thesis_results(tmp_path), "thesis")
+    assert [f.verdict for f in found] == ["holds"] * len(trends.TRENDS), found
+    assert all(
+        f.verdict == "not measured"
+        for f in trends.check_trends(_thesis_results(tmp_path), "bevlab")
+    )
+
+
+def test_a_broken_trend_is_reported(tmp_path):
+    res = _thesis_results(tmp_path)
+    for r in res["3.8"]:
+        if r.method == "t' = t":
+            r.mean = 99.0  # one frame now better than the sequences
+    found = dict((f.trend, f) for f in trends.check_trends(res, "thesis"))
+    f = found["more target frames help"]
+    assert f.verdict == "does not hold" and "t 99.0" in f.numbers
+
+
+def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
+    """Two tables end to end on the smoke profile (two training runs), then again: every run
+    is reused and the tables are the same."""
+    args = [
+        "--profile",
+        "smoke",
+        "--tables",
+        "3.1,4.2",
+        "--out",
+        str(tmp_path / "reports"),
+        f"paths.output_dir={tmp_path}/out",
+        f"paths.data_dir={tmp_path}/data",
+        "paths.cache_dir=data/cache",
+    ]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "run 1/2 started: +experiment=nuscenes_5pct" in out and "run 2/2 finished" in out
+    md = (tmp_path / "reports" / "smoke" / "tables.md").read_text()
+    assert "## Table 3.1" in md and "## Table 4.2" in md and "## Trend check" in md
+    assert "| RendBEV (M3D v2) | thesis | 62.4 |" in md
+    ours = re.search(r"\| IPM \| bevlab \| ([0-9.]+) \|", md)
+    assert ours, md
+    csv = (tmp_path / "reports" / "smoke" / "table_4_2.csv").read_text().splitlines()
+    assert len(csv) == 1 + 16 and csv[0].startswith("method,source,Road,Sidew.")
+    for fig in ("label_fraction.png", "viewpoints.png", "qualitative.png"):
+        assert (tmp_path / "reports" / "smoke" / fig).stat().st_size > 1000
+    assert main(args) == 0
+    assert "2 finished before, 0 to run" in capsys.readouterr().out
+    md2 = (tmp_path / "reports" / "smoke" / "tables.md").read_text()
+    assert (
+        md2.split("## Table 3.1")[1].split("## Runs")[0]
+        == md.split("## Table 3.1")[1].split("## Runs")[0]
+    )
+
+
+def test_a_failed_run_is_reported_and_the_matrix_goes_on(tmp_path):
+    sources = _sources(tmp_path)
+    extra = (f"paths.output_dir={tmp_path}/out", "paths.cache_dir=data/cache")
+    jobs = matrix.plan([tables.by_id("3.8")], "smoke", sources, extra)
+    bad = jobs[Run("seq_t")]
+    bad.overrides.append("trainer.on_nonfinite=explode")  # check_job refuses it before training
+    lines = []
+    status = matrix.run_all({Run("seq_t"): bad}, echo=lines.append)
+    assert status == {Run("seq_t"): "failed"}
+    assert any("FAILED" in s and "trainer.on_nonfinite" in s for s in lines), lines
+    rows = values.table_values(tables.by_id("3.8"), jobs, status)
+    assert next(r for r in rows if r.source == "bevlab").status == "failed"
+
+
+@pytest.mark.slow
+def test_smoke_matrix_of_every_table(tmp_path):
+    args = [
+        "--profile",
+        "smoke",
+        "--out",
+        str(tmp_path / "reports"),
+        f"paths.output_dir={tmp_path}/out",
+        f"paths.data_dir={tmp_path}/data",
+        "paths.cache_dir=data/cache",
+    ]
+    assert main(args) == 0
+    md = (tmp_path / "reports" / "smoke" / "tables.md").read_text()
+    for t in ALL:
+        assert f"## Table {t.id}:" in md
+    for t in tables.TABLES:
+        rows = (tmp_path / "reports" / "smoke" / f"table_{t.id.replace('.', '_')}.csv").read_text()
+        n_thesis = sum(1 for line in rows.splitlines() if ",thesis," in line)
+        n_ours = sum(1 for line in rows.splitlines() if ",bevlab," in line)
+        assert n_ours == sum(1 for r in t.rows if not r.published)
+        assert n_thesis == len(values.paper_rows(t)) or t.id.startswith("4.2-")
+    assert "bevlab **not measured**" not in md
