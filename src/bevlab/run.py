@@ -29,6 +29,7 @@ from bevlab.lit.callbacks import StepTimer, Visualiser
 from bevlab.lit.checkpointing import AtomicCheckpointIO, SaveOnInterrupt
 from bevlab.lit.task import BEVTask
 from bevlab.losses import count_multiclass, count_multilabel
+from bevlab.losses.motion import dynamic_class_mask
 from bevlab.metrics import MaskedIoU
 from bevlab.models.baselines import IPM, DepthUnprojection
 
@@ -107,6 +108,7 @@ def check_job(cfg: DictConfig) -> None:
         instantiate(t.term, _partial_=True)(num_classes=len(names))
     if cfg.mode == "rendbev":
         instantiate(cfg.renderer, _partial_=True)(grid=grid, multilabel=cfg.dataset.multilabel)
+        motion_mask(cfg)
 
 
 def build_task(cfg: DictConfig, mode: str, init_ckpt: str | None = None) -> BEVTask:
@@ -138,7 +140,18 @@ def build_task(cfg: DictConfig, mode: str, init_ckpt: str | None = None) -> BEVT
         max_steps=cfg.trainer.max_steps,
         init_ckpt=init_ckpt,
         on_nonfinite=cfg.trainer.get("on_nonfinite", "stop"),
+        dynamic_classes=motion_mask(cfg) if mode == "rendbev" else None,
     )
+
+
+def motion_mask(cfg: DictConfig):
+    """The (C,) dynamic-class mask of ``+motion=mask``, None without a ``motion`` block."""
+    motion = cfg.get("motion")
+    if motion is None:
+        return None
+    if motion.strategy != "mask":
+        raise ValueError(f"motion.strategy: expected 'mask', got '{motion.strategy}'")
+    return dynamic_class_mask(list(cfg.dataset.class_names), list(motion.dynamic_classes))
 
 
 def estimate_class_weights(

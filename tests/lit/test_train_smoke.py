@@ -118,16 +118,20 @@ EXPERIMENTS = sorted(p.stem for p in (Path(CONF) / "experiment").glob("*.yaml"))
 
 
 def _synthetic_twin(name):
+    """The override that runs a recipe on its synthetic twin (none for synthetic-only recipes)."""
     with initialize_config_dir(version_base="1.3", config_dir=CONF):
-        real = compose("train", overrides=[f"+experiment={name}"]).dataset.kind
-    return f"dataset=synthetic_{real}"
+        d = compose("train", overrides=[f"+experiment={name}"]).dataset
+    return f"dataset=synthetic_{d.kind}" if d.kind != "synthetic" else f"dataset={d.name}"
 
 
 @pytest.mark.parametrize("name", EXPERIMENTS)
 def test_every_experiment_composes(name):
     with initialize_config_dir(version_base="1.3", config_dir=CONF):
         cfg = compose("train", overrides=[f"+experiment={name}", "profile=smoke"])
-    assert cfg.experiment == name and cfg.dataset.kind in ("nuscenes", "kitti360", "vssim")
+    assert cfg.experiment == name
+    # the thesis' recipes default to the real datasets; only bevlab's motion study (it needs a
+    # world whose objects can be frozen) is synthetic-only
+    assert cfg.dataset.kind in ("nuscenes", "kitti360", "vssim") or name.startswith("motion_")
 
 
 def test_real_dataset_missing_says_what_to_do(tmp_path):
@@ -194,3 +198,18 @@ def test_viewpoint_evaluation_uses_the_fixed_rig_not_the_random_ones(tmp_path):
     dm = build_datamodule(cfg, "supervised", rig="heldout_yaw_p10")
     assert dm.spec.rig_sampler is None and dm.spec.camera_rig().mount.yaw == 10.0
     assert list(dm.spec.splits) == ["val"]
+
+
+@pytest.mark.parametrize("dataset", ["synthetic_nuscenes", "synthetic_kitti360"])
+def test_rendbev_with_motion_masking_trains(shared, dataset):
+    run = shared / f"motion-{dataset}"
+    run.mkdir()
+    cfg = _cfg(run, ["+motion=mask", f"dataset={dataset}"])
+    assert cfg.motion.strategy == "mask"
+    m = train(cfg, run)
+    assert m["step"] == 4 and 0.0 <= m["val/mIoU"] <= 1.0
+
+
+def test_motion_strategy_is_checked_before_work(shared):
+    with pytest.raises(ValueError, match="motion.strategy: expected 'mask', got 'flow'"):
+        train(_cfg(shared / "m", ["+motion=mask", "motion.strategy=flow"]), shared / "m")

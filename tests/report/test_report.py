@@ -17,7 +17,7 @@ from tests.helpers import smoke_config
 ALL = [*tables.TABLES, tables.COMPUTE]
 
 
-@pytest.mark.parametrize("table", tables.TABLES, ids=lambda t: t.id)
+@pytest.mark.parametrize("table", [t for t in tables.TABLES if t.thesis], ids=lambda t: t.id)
 def test_layout_matches_the_thesis_table(table):
     """Columns (and their order), mean and delta columns, and the rows of each table are
     the thesis' own: every thesis row is declared, every declared thesis row exists."""
@@ -41,7 +41,7 @@ def test_compute_profile_layout():
 
 def test_class_columns_are_the_datasets_classes(tmp_path):
     for t in tables.TABLES:
-        cfg = smoke_config(tmp_path, [f"dataset=synthetic_{t.dataset}"])
+        cfg = smoke_config(tmp_path, [f"dataset=synthetic_{t.dataset.removeprefix('synthetic_')}"])
         names = list(cfg.dataset.class_names)
         assert all(c in names for _, c in t.columns), t.id
 
@@ -93,7 +93,7 @@ def test_pose_noise_rows_combine_translation_and_rotation(tmp_path):
 def _sources(tmp_path):
     return {
         d: matrix.data_source(d, (f"paths.data_dir={tmp_path}/none",))
-        for d in ("nuscenes", "kitti360", "vssim")
+        for d in ("nuscenes", "kitti360", "vssim", "synthetic_nuscenes")
     }
 
 
@@ -268,5 +268,5 @@ def test_smoke_matrix_of_every_table(tmp_path):
         n_thesis = sum(1 for line in rows.splitlines() if ",thesis," in line)
         n_ours = sum(1 for line in rows.splitlines() if ",bevlab," in line)
         assert n_ours == sum(1 for r in t.rows if not r.published)
-        assert n_thesis == len(values.paper_rows(t)) or t.id.startswith("4.2-")
+        assert n_thesis == (len(values.paper_rows(t)) if t.thesis else 0) or t.id.startswith("4.2-")
     assert "bevlab **not measured**" not in md

@@ -5,7 +5,7 @@ One sample = one reference frame t of a sequence and its target frames t + offse
     image (3, H, W) float in [0, 1], K (3, 3), T_bev_cam (4, 4) nominal,
     tgt_depth (S, H, W) metres (0 = none), tgt_K (S, 3, 3), T_ref_tgt (S, 4, 4),
     tgt_semantics (S, C, H, W) bool (multilabel) or (S, H, W) long BEV ids (255 ignore),
-    tgt_valid (S, H, W) bool, occupancy (Z, Hb, Wb) bool when ``load_occupancy``, and,
+    tgt_valid (S, H, W) bool, tgt_is_ref (S,) bool (the target is frame t), occupancy (Z, Hb, Wb) bool when ``load_occupancy``, and,
     only when ``load_bev``, bev_target
     ((C, Hb, Wb) bool or (Hb, Wb) long) and bev_valid (Hb, Wb); meta: sample ids.
 PV targets are mapped to BEV classes by the label scheme's ``pv_to_bev``.
@@ -82,7 +82,8 @@ def target_frames(
     frames ``tgt`` (indices into ``T_world`` (n, 4, 4), the true camera-to-world poses):
     depth (``depth_of(k)``: (H, W) metres, 0 = none) with the configured Gaussian noise,
     PV targets (``pv_of(k)``: BEV-class targets and their validity), relative poses
-    T_ref_tgt with the configured per-target noise (the reference frame keeps its pose)."""
+    T_ref_tgt with the configured per-target noise (the reference frame keeps its pose),
+    and ``tgt_is_ref`` (S,) bool: which target frames are the reference frame itself."""
     depths, sems, valids = [], [], []
     for k in tgt:
         d = depth_of(k)
@@ -104,6 +105,7 @@ def target_frames(
         "T_ref_tgt": T_ref_tgt,
         "tgt_semantics": torch.stack(sems),
         "tgt_valid": torch.stack(valids),
+        "tgt_is_ref": torch.tensor([k == t for k in tgt]),
     }
 
 

@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from bevlab.data.datamodule import report_skipped
+from bevlab.losses.motion import mask_dynamic
 from bevlab.metrics import MaskedIoU
 
 
@@ -36,6 +37,7 @@ class BEVTask(L.LightningModule):
         max_steps: int = 1000,
         init_ckpt: str | None = None,
         on_nonfinite: str = "stop",
+        dynamic_classes: torch.Tensor | None = None,
     ):
         super().__init__()
         if on_nonfinite not in ("stop", "skip"):
@@ -47,6 +49,8 @@ class BEVTask(L.LightningModule):
         if mode == "rendbev" and renderer is None:
             raise ValueError("mode=rendbev needs a renderer (config group 'renderer')")
         self.model, self.renderer = model, renderer
+        # (C,) bool: classes supervised on the reference frame only (motion masking), or None
+        self.dynamic_classes = dynamic_classes
         self.loss_terms = nn.ModuleDict(loss_terms)
         self.loss_weights = dict(loss_weights)
         self.mode, self.num_classes, self.multilabel = mode, num_classes, multilabel
@@ -116,6 +120,14 @@ class BEVTask(L.LightningModule):
             pred = pred.flatten(0, 1)
             target = target.flatten(0, 1)
             valid = valid.flatten(0, 1)
+            if self.dynamic_classes is not None:
+                valid = mask_dynamic(
+                    target,
+                    valid,
+                    batch["tgt_is_ref"].flatten(0, 1),
+                    self.dynamic_classes.to(valid.device),
+                    self.multilabel,
+                )
         else:
             pred, target, valid = bev, batch["bev_target"], batch["bev_valid"]
         out = {name: term(pred, target, valid) for name, term in self.loss_terms.items()}

@@ -2,7 +2,8 @@
 
 Every term takes predictions (B, C, *spatial) logits, targets (B, C, *spatial) bool
 (multilabel) or (B, *spatial) long ids (multiclass, ``ignore_index`` ignored) and a valid
-mask (B, *spatial); invalid elements never contribute. Each returns a scalar.
+mask (B, *spatial), or for multilabel terms a mask per class (B, C, *spatial); invalid
+elements never contribute. Each returns a scalar.
 """
 
 from __future__ import annotations
@@ -26,6 +27,12 @@ def count_multiclass(targets: torch.Tensor, valid: torch.Tensor, num_classes: in
     """Counts per class (C,) of valid multiclass ids."""
     t = targets[valid & (targets < num_classes)]
     return torch.bincount(t.flatten(), minlength=num_classes).double()
+
+
+def class_valid(valid: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """A valid mask (B, *spatial) or (B, C, *spatial) as (B, C, *spatial) like ``like``."""
+    v = valid if valid.dim() == like.dim() else valid.unsqueeze(1)
+    return v.expand_as(like).to(like.dtype)
 
 
 class BalancedBCE(nn.Module):
@@ -52,8 +59,8 @@ class BalancedBCE(nn.Module):
             pos_weight=self.pos_weight.view(shape),
             reduction="none",
         )
-        v = valid.unsqueeze(1).to(logits.dtype)
-        return (loss * v).sum() / (v.sum() * C).clamp(min=1.0)
+        v = class_valid(valid, loss)
+        return (loss * v).sum() / v.sum().clamp(min=1.0)
 
 
 class WeightedCE(nn.Module):
@@ -119,7 +126,7 @@ class Dice(nn.Module):
                 .movedim(-1, 1)
                 .to(p.dtype)
             )
-        v = valid.unsqueeze(1).to(p.dtype)
+        v = class_valid(valid, p)
         dims = [0] + list(range(2, p.dim()))
         inter = (p * t * v).sum(dims)
         denom = ((p + t) * v).sum(dims)

@@ -75,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     sections.append(
         write.trends_section(trends.check_trends(res, "bevlab"), trends.check_trends(res, "thesis"))
     )
+    sections.append(write.targets_section(trends.check_trends(res, "bevlab", trends.TARGETS)))
     sections.append(f"Wall time of this invocation: {matrix.format_duration(time.time() - t0)}.")
     (out / "tables.md").write_text("\n\n".join(sections) + "\n")
     failed = [j.name for r, j in jobs.items() if status.get(r) == "failed"]

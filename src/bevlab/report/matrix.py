@@ -38,14 +38,20 @@ NAMES = {"nuscenes": "nuScenes", "kitti360": "KITTI-360", "vssim": "VS-Sim"}
 
 @dataclass(frozen=True)
 class DataSource:
-    dataset: str  # the thesis' dataset: nuscenes | kitti360 | vssim
+    dataset: str  # the thesis' dataset: nuscenes | kitti360 | vssim, or synthetic_<name>
     overrides: tuple[str, ...]  # () for the real data, else ("dataset=synthetic_<name>",)
     caption: str
 
 
 def data_source(dataset: str, overrides: tuple[str, ...] = ()) -> DataSource:
     """The real dataset when its root (``dataset.root``) is present and bevlab reads it,
-    otherwise its synthetic twin; the caption says which and why."""
+    otherwise its synthetic twin; the caption says which and why. ``synthetic_<name>``: a
+    study of the synthetic world only (its recipes name their dataset)."""
+    if dataset.startswith("synthetic_"):
+        name = NAMES[dataset.removeprefix("synthetic_")]
+        return DataSource(
+            dataset, (), f"synthetic {name}-like world (a study the world alone allows)"
+        )
     cfg = compose_train([f"dataset={dataset}", *overrides])
     root, name = Path(cfg.dataset.root), NAMES[dataset]
     twin = (f"dataset=synthetic_{dataset}",)

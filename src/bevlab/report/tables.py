@@ -42,9 +42,10 @@ class Table:
     columns: tuple[tuple[str, str], ...]  # (thesis header, bevlab class name)
     rows: tuple[Row, ...]
     mean: str = "Mean"  # the thesis' header of the mean column
-    extra: str | None = None  # "delta" (vs from scratch, same group) | "drop" (vs first row)
+    extra: str | None = None  # "delta" (vs scratch, same group) | "drop" (vs first row) | "split"
     group_name: str = ""  # header of the group column ("BEV (%)"), "" when there is none
     paper: str | None = field(default=None)  # paper CSV name; None: table_<id>.csv
+    thesis: bool = True  # False: a bevlab study the thesis has no table for
 
     @property
     def paper_file(self) -> str:
@@ -92,6 +93,23 @@ VSSIM = tuple(
     for h, c in VSSIM_42
 )
 
+# object classes of every scheme ("split": layout and object means; the trend check)
+OBJECTS = frozenset(
+    {
+        "bus",
+        "bicycle",
+        "car",
+        "construction_vehicle",
+        "motorcycle",
+        "trailer",
+        "truck",
+        "pedestrian",
+        "traffic_cone",
+        "barrier",
+        "person",
+        "two_wheeler",
+    }
+)
 NUSCENES_FRACTIONS = ("5", "10", "20", "40")
 KITTI360_FRACTIONS = ("1", "10", "50")
 SEEN = (
@@ -335,6 +353,20 @@ TABLES: tuple[Table, ...] = (
         mean="mIoU",
         extra="drop",
         paper="table_4_2.csv",
+    ),
+    Table(
+        "motion",
+        "bevlab: moving objects, static world vs plain RendBEV vs masking",
+        "synthetic_nuscenes",
+        NUSCENES,
+        (
+            Row("static world (upper reference)", Run("motion_static"), bevlab=True),
+            Row("moving world, plain RendBEV", Run("motion_plain"), bevlab=True),
+            Row("moving world, dynamic-class masking", Run("motion_mask"), bevlab=True),
+            Row("moving world, BEV flow", bevlab=True, note="the BEV flow head is not built yet"),
+        ),
+        extra="split",
+        thesis=False,
     ),
     Table(
         "4.2-random",

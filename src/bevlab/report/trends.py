@@ -8,23 +8,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from bevlab.report.tables import Table, by_id
+from bevlab.report.tables import OBJECTS, Table, by_id
 from bevlab.report.values import RowValues
 
-OBJECTS = {
-    "bus",
-    "bicycle",
-    "car",
-    "construction_vehicle",
-    "motorcycle",
-    "trailer",
-    "truck",
-    "pedestrian",
-    "traffic_cone",
-    "barrier",
-    "person",
-    "two_wheeler",
-}
 LITTLE = 0.10  # "costs little": at most 10 % of the clean mIoU
 
 
@@ -151,9 +137,53 @@ TRENDS: tuple[tuple[str, Callable[[Results, str], tuple[bool, str]]], ...] = (
 )
 
 
-def check_trends(res: Results, source: str) -> list[Finding]:
+def motion_recovered(res: Results, src: str) -> tuple[bool, str]:
+    t = by_id("motion")
+    static, plain, masked = (
+        _split_mean(t, _row(res, "motion", m, src))
+        for m in (
+            "static world (upper reference)",
+            "moving world, plain RendBEV",
+            "moving world, dynamic-class masking",
+        )
+    )
+    lost = static[1] - plain[1]
+    recovered = (masked[1] - plain[1]) / lost if lost > 0 else float("nan")
+    ok = lost > 0 and recovered >= 0.5 and masked[0] >= plain[0] - 0.5
+    return ok, (
+        f"object IoU static {static[1]:.1f}, plain {plain[1]:.1f}, masking {masked[1]:.1f} "
+        f"(recovered {100 * recovered:.0f} % of the loss); layout {static[0]:.1f} / "
+        f"{plain[0]:.1f} / {masked[0]:.1f}"
+    )
+
+
+def random_rigs_robust(res: Results, src: str) -> tuple[bool, str]:
+    default = _row(res, "4.2-random", "Default", src).mean
+    drops = {
+        n: 100 * (default - _row(res, "4.2-random", n, src).mean) / default
+        for n in ("Pitch --", "Pitch -", "Pitch +", "Pitch ++")
+    }
+    return max(drops.values()) <= 10.0, ", ".join(f"{k} {-v:+.1f} %" for k, v in drops.items())
+
+
+# bevlab's own targets (beyond the thesis), checked on bevlab's numbers only
+TARGETS: tuple[tuple[str, Callable[[Results, str], tuple[bool, str]]], ...] = (
+    (
+        "moving objects: masking recovers at least half of the object IoU that plain RendBEV "
+        "loses between the static and the moving world, without losing layout IoU (0.5 points)",
+        motion_recovered,
+    ),
+    (
+        "viewpoints: random rigs + gravity lifting lose at most 10 % relative mIoU on every "
+        "pitched viewpoint",
+        random_rigs_robust,
+    ),
+)
+
+
+def check_trends(res: Results, source: str, checks=TRENDS) -> list[Finding]:
     out = []
-    for text, check in TRENDS:
+    for text, check in checks:
         try:
             ok, numbers = check(res, source)
             out.append(Finding(text, "holds" if ok else "does not hold", numbers))

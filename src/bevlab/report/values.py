@@ -74,21 +74,17 @@ def bevlab_values(
 def table_values(table: Table, jobs: dict[Run, Job], status: dict[Run, str]) -> list[RowValues]:
     """Interleaved rows: for each row of the table, the thesis' numbers (when the thesis has
     the row) then bevlab's; extra columns (delta, drop) computed from the means."""
-    paper = paper_rows(table)
+    paper = paper_rows(table) if table.thesis else []
     rows: list[RowValues] = []
     for row in table.rows:
-        if not row.bevlab:
-            t = thesis_values(table, row, paper)
-            if t is None:
-                raise ValueError(
-                    f"report table {table.id}: no row (group '{row.group}', method "
-                    f"'{row.method}') in paper/{table.paper_file}"
-                )
+        t = thesis_values(table, row, paper) if table.thesis else None
+        if t is None and table.thesis and not row.bevlab:
+            raise ValueError(
+                f"report table {table.id}: no row (group '{row.group}', method "
+                f"'{row.method}') in paper/{table.paper_file}"
+            )
+        if t is not None:
             rows.append(t)
-        else:
-            t = thesis_values(table, row, paper)
-            if t is not None:
-                rows.append(t)
         if not row.published:
             rows.append(bevlab_values(table, row, jobs, status))
     ours = [r for r in rows if r.source == "bevlab"]

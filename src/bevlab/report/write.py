@@ -8,7 +8,7 @@ import io
 from pathlib import Path
 
 from bevlab.report.matrix import DataSource, Job, format_duration
-from bevlab.report.tables import Run, Table
+from bevlab.report.tables import OBJECTS, Run, Table
 from bevlab.report.trends import Finding
 from bevlab.report.values import RowValues
 
@@ -18,7 +18,9 @@ def _fmt(v: float | None, suffix: str = "") -> str:
 
 
 def header(table: Table) -> list[str]:
-    extra = {"delta": ["Δ"], "drop": ["Δ (%)"]}.get(table.extra or "", [])
+    extra = {"delta": ["Δ"], "drop": ["Δ (%)"], "split": ["layout", "objects"]}.get(
+        table.extra or "", []
+    )
     group = [table.group_name] if table.group_name else []
     return [*group, "method", "source", *[h for h, _ in table.columns], table.mean, *extra, "note"]
 
@@ -30,6 +32,10 @@ def cells(table: Table, r: RowValues) -> list[str]:
         out.append("" if r.extra is None else f"{r.extra:+.1f}")
     elif table.extra == "drop":
         out.append("" if r.extra is None else f"{r.extra:+.1f}")
+    elif table.extra == "split":
+        for objects in (False, True):
+            vs = [v for (_, c), v in zip(table.columns, r.values) if (c in OBJECTS) == objects]
+            out.append(_fmt(sum(vs) / len(vs)) if all(v is not None for v in vs) else "—")
     out.append(r.status)
     return out
 
@@ -48,8 +54,9 @@ def table_section(
     return "\n\n".join(
         [
             f"## Table {table.id}: {table.title}",
-            f"Data (bevlab rows): {source.caption}. IoU in %; thesis rows from the thesis, bevlab "
-            f"rows measured by the runs: {used or 'none'}.",
+            f"Data (bevlab rows): {source.caption}. IoU in %; "
+            + ("thesis rows from the thesis, " if table.thesis else "no thesis table; ")
+            + f"bevlab rows measured by the runs: {used or 'none'}.",
             markdown_table(header(table), [cells(table, r) for r in rows]),
         ]
     )
@@ -99,6 +106,12 @@ def runs_section(jobs: dict[Run, Job], status: dict[Run, str]) -> str:
             ]
         )
     return "## Runs\n\n" + markdown_table(head, body)
+
+
+def targets_section(found: list[Finding]) -> str:
+    lines = ["## bevlab's targets beyond the thesis", ""]
+    lines += [f"- **{f.trend}**: **{f.verdict}** ({f.numbers})." for f in found]
+    return "\n".join(lines)
 
 
 def trends_section(ours: list[Finding], thesis: list[Finding]) -> str:

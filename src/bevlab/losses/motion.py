@@ -1,0 +1,48 @@
+"""Supervision masks for moving objects (beyond the thesis, Section 3.4.4's limitation).
+
+RendBEV renders the reference frame's BEV into other frames as if the scene were static;
+an object that moved between t and t' is then supervised at the wrong place (its class
+where it is at t', "not it" where it was at t), which blurs objects along their motion.
+``mask_dynamic``: classes that move are supervised only on target frames that are the
+reference frame itself (t' = t), static classes on every target frame.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def dynamic_class_mask(class_names: list[str], dynamic: list[str]) -> torch.Tensor:
+    """(C,) bool: which of ``class_names`` are in ``dynamic``; at least one must be."""
+    mask = torch.tensor([c in dynamic for c in class_names])
+    if not mask.any():
+        raise ValueError(
+            f"motion.dynamic_classes: none of {list(dynamic)} is a class of this dataset "
+            f"({class_names})"
+        )
+    return mask
+
+
+def mask_dynamic(
+    target: torch.Tensor,
+    valid: torch.Tensor,
+    is_ref: torch.Tensor,
+    dynamic: torch.Tensor,
+    multilabel: bool,
+) -> torch.Tensor:
+    """The valid mask of rendered PV supervision with dynamic classes kept on the reference
+    frame only.
+
+    target: (N, C, H, W) bool (multilabel) or (N, H, W) long ids (255 ignore); valid
+    (N, H, W) bool; is_ref (N,) bool; dynamic (C,) bool. Returns, multilabel, a per-class
+    mask (N, C, H, W): dynamic channels invalid on non-reference frames; multiclass, a
+    pixel mask (N, H, W): pixels labelled with a dynamic class invalid on non-reference
+    frames (classes compete in one softmax, so a channel cannot be left out alone).
+    """
+    ref = is_ref.view(-1, *([1] * (valid.dim() - 1)))
+    if multilabel:
+        keep = ref.unsqueeze(1) | ~dynamic.view(1, -1, 1, 1)
+        return valid.unsqueeze(1) & keep
+    C = dynamic.shape[0]
+    labelled_dynamic = dynamic[target.clamp(max=C - 1)] & (target < C)
+    return valid & (ref | ~labelled_dynamic)
