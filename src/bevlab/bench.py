@@ -11,13 +11,22 @@ run (these machines are noisy). Figures so far:
       memory at the ``quick`` sizes (synthetic nuScenes-like world, CPU widths) and the
       ``full`` sizes (nuScenes as in the thesis: 896x448 px, 200x196 BEV, the papers'
       backbones and widths), each in a fresh process so that peaks do not mix.
-The training-step split and scaling slopes are not built yet.
+    * the training step of the default job (RendBEV, quick profile) split into data wait,
+      forward, render+loss and backward+optimiser; dataloader samples/s from the on-disk
+      cache; peak resident memory of a short default ``src/train.py`` in its own process;
+    * scaling of render+loss (forward + backward) with target frames (1, 3, 8) and image
+      size (1x, 4x pixels), and of volumetric rendering with samples per ray (16, 32, 64):
+      each as the cost per unit of work at the largest setting over the smallest (1.0 is
+      linear; fixed overheads make it smaller).
+A busy machine (1-minute load above a quarter of the cores before the run) is reported
+in the results and on the console: its figures are not comparable.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import resource
 import statistics
@@ -123,6 +132,152 @@ def bench_lifting(device: str, sync) -> dict:
         "lifting/cost_vs_grid_sample": t_ours / t_bare,
         "lifting/target_ratio": 1.1,
     }
+
+
+def render_loss_cost(grid, C, B, S, H, W, device, sync, renderer=None, repeats=5) -> float:
+    """Median s of rendering a random BEV (B, C) into S targets of H x W, a balanced BCE on
+    the result and its backward: the RendBEV work that is not the network."""
+    from bevlab.losses import BalancedBCE
+    from bevlab.render import DepthRenderer
+
+    r = renderer or DepthRenderer(grid)
+    K = intrinsics_from_hfov(70.0, W, H).to(device).expand(B, S, 3, 3)
+    T_bev_cam = CameraMount(height=1.5).T_bev_cam().to(device).expand(B, 4, 4)
+    T = torch.eye(4, device=device).expand(B, S, 4, 4)
+    depth = torch.rand(B, S, H, W, device=device) * 30 + 2
+    target = torch.rand(B * S, C, H, W, device=device) > 0.8
+    bev = torch.randn(B, C, *grid.shape, device=device, requires_grad=True)
+    loss = BalancedBCE(C).to(device)
+
+    def step():
+        pred, valid = r(bev, depth, K, T, T_bev_cam)
+        loss(pred.flatten(0, 1), target, valid.flatten(0, 1)).backward()
+
+    return timed(step, repeats=repeats, warmup=1, sync=sync)
+
+
+def bench_scaling(device: str, sync) -> dict:
+    from bevlab.render import StepDensity, VolumetricRenderer
+    from bevlab.run import bev_grid
+    from bevlab.sweep.trial import compose_train
+
+    cfg = compose_train(["profile=quick"])
+    grid, C = bev_grid(cfg), len(cfg.dataset.class_names)
+    W, H, B = cfg.dataset.world.width, cfg.dataset.world.height, cfg.data.batch_size
+    frames = {S: render_loss_cost(grid, C, B, S, H, W, device, sync) for S in (1, 3, 8)}
+    pixels = {f: render_loss_cost(grid, C, B, 2, f * H, f * W, device, sync) for f in (1, 2)}
+    vol = {
+        m: render_loss_cost(
+            grid, C, 1, 1, H, W, device, sync, VolumetricRenderer(grid, StepDensity(), m), 3
+        )
+        for m in (16, 32, 64)
+    }
+    out = {f"scaling/frames_{S}_s": t for S, t in frames.items()}
+    out.update({f"scaling/pixels_x{f * f}_s": t for f, t in pixels.items()})
+    out.update({f"scaling/volumetric_{m}_s": t for m, t in vol.items()})
+    out.update(
+        {
+            "scaling/frames_slope_s_per_frame": (frames[8] - frames[1]) / 7,
+            "scaling/frames_vs_linear": frames[8] / frames[1] / 8,
+            "scaling/pixels_vs_linear": pixels[2] / pixels[1] / 4,
+            "scaling/volumetric_slope_s_per_sample": (vol[64] - vol[16]) / 48,
+            "scaling/volumetric_vs_linear": vol[64] / vol[16] / 4,
+            "scaling/target_vs_linear": 1.2,
+        }
+    )
+    return out
+
+
+def bench_training_step(device: str, steps: int = 30) -> dict:
+    """The default job's training step, split (StepTimer, after 5 warm-up steps), and the
+    dataloader's samples/s on the cached dataset; no checkpoints, no evaluation."""
+    import tempfile
+
+    import lightning as L
+
+    from bevlab.lit.callbacks import StepTimer
+    from bevlab.run import build_datamodule, build_task, estimate_class_weights
+    from bevlab.sweep.trial import compose_train
+
+    cfg = compose_train(["profile=quick", f"trainer.max_steps={steps}"])
+    dm = build_datamodule(cfg, "rendbev")
+    dm.prepare_data()
+    dm.setup("fit")
+    loader = dm.train_dataloader()
+    it = iter(loader)
+    next(it)  # workers started
+    n, t0 = 0, time.perf_counter()
+    for _ in range(10):
+        n += len(next(it)["meta"])
+    samples_per_s = n / (time.perf_counter() - t0)
+    del it
+    task = build_task(cfg, "rendbev")
+    with tempfile.TemporaryDirectory() as tmp:
+        estimate_class_weights(task, dm, Path(tmp))
+    timer = StepTimer(skip=5)
+    trainer = L.Trainer(
+        accelerator="gpu" if device == "cuda" else "cpu",
+        devices=1,
+        max_steps=steps,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        limit_val_batches=0,
+        num_sanity_val_steps=0,
+        callbacks=[timer],
+    )
+    trainer.fit(task, datamodule=dm)
+    split = timer.summary(task)
+    step = split["time/step"]
+    return {
+        **{f"step/{k.split('/')[1]}_s": v for k, v in split.items()},
+        "step/data_share": split["time/data"] / step,
+        "step/render_loss_share": split["time/render_loss"] / step,
+        "step/target_data_share": 0.05,
+        "step/target_render_loss_share": 0.10,
+        "data/samples_per_s": samples_per_s,
+        "data/num_workers": cfg.data.num_workers,
+    }
+
+
+def bench_train_memory(steps: int = 30) -> dict:
+    """Peak resident memory (MiB) of ``python src/train.py trainer.max_steps=<steps>`` (the
+    default job, quick profile) in its own process, with its evaluation; the peak is
+    reached in the first steps and the evaluation, not later."""
+    import tempfile
+
+    from bevlab.config import CONF_DIR
+
+    with tempfile.TemporaryDirectory() as tmp:
+        p = subprocess.Popen(
+            [
+                sys.executable,
+                str(CONF_DIR.parent / "src" / "train.py"),
+                f"trainer.max_steps={steps}",
+                "trainer.progress_bar=false",
+                f"hydra.run.dir={tmp}/run",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            cwd=CONF_DIR.parent,
+        )
+        _, status, usage = os.wait4(p.pid, 0)
+        if os.waitstatus_to_exitcode(status):
+            raise RuntimeError(f"benchmark of src/train.py: {p.stderr.read().decode()[-2000:]}")
+    return {"train/peak_rss_mib": usage.ru_maxrss / 1024, "train/target_peak_rss_mib": 4096}
+
+
+def machine_load() -> dict:
+    load = os.getloadavg()[0]
+    busy = load > 0.25 * (os.cpu_count() or 1)
+    if busy:
+        print(
+            f"bench: the machine is busy (1-minute load {load:.1f} on {os.cpu_count()} cores): "
+            "its figures are not comparable; rerun on an idle machine",
+            file=sys.stderr,
+        )
+    return {"machine/load_1min": load, "machine/busy": busy}
 
 
 def rss_mib() -> float:
@@ -253,7 +408,8 @@ def main(argv=None) -> None:
         print(json.dumps(bench_one_model(name, size, a.device)))
         return
     sync = torch.cuda.synchronize if a.device == "cuda" else (lambda: None)
-    res = {
+    res = machine_load()
+    res |= {
         "device": torch.cuda.get_device_name()
         if a.device == "cuda"
         else platform.processor() or platform.machine(),
@@ -263,6 +419,9 @@ def main(argv=None) -> None:
     torch.set_num_threads(res["threads"])
     res.update(bench_depth_renderer(a.device, sync))
     res.update(bench_lifting(a.device, sync))
+    res.update(bench_scaling(a.device, sync))
+    res.update(bench_training_step(a.device))
+    res.update(bench_train_memory())
     res.update(bench_models(a.device))
     out = Path(a.out)
     atomic_write_bytes(out, json.dumps(res, indent=1).encode())
@@ -272,7 +431,20 @@ def main(argv=None) -> None:
         f"| world frames/s (1 thread, 192x96, 64x64 BEV) | {res['world/frames_per_s']:.1f} | >= 25 |",
         f"| depth renderer throughput / bare grid_sample | {res['render/throughput_vs_grid_sample']:.2f} | >= 0.8 |",
         f"| lifting cost / bare grid_sample | {res['lifting/cost_vs_grid_sample']:.2f} | <= 1.1 |",
+        f"| training step (default job, quick) | {res['step/step_s']:.3f} s | |",
+        f"| data wait / step ({res['data/num_workers']} worker) | {res['step/data_share']:.1%} | <= 5 % |",
+        f"| render+loss / step | {res['step/render_loss_share']:.1%} | <= 10 % |",
+        f"| forward / backward+optimiser | {res['step/forward_s']:.3f} / {res['step/backward_optimizer_s']:.3f} s | |",
+        f"| dataloader samples/s (cached, {res['data/num_workers']} worker) | {res['data/samples_per_s']:.0f} | |",
+        f"| peak RSS of src/train.py (30 steps) | {res['train/peak_rss_mib']:.0f} MiB | <= 4096 MiB |",
+        f"| render+loss, 8 vs 1 target frames, per frame | {res['scaling/frames_vs_linear']:.2f}x linear ({res['scaling/frames_slope_s_per_frame'] * 1000:.1f} ms/frame) | <= 1.2 |",
+        f"| render+loss, 4x pixels, per pixel | {res['scaling/pixels_vs_linear']:.2f}x linear | <= 1.2 |",
+        f"| volumetric, 64 vs 16 samples, per sample | {res['scaling/volumetric_vs_linear']:.2f}x linear ({res['scaling/volumetric_slope_s_per_sample'] * 1000:.1f} ms/sample) | <= 1.2 |",
     ]
+    if res["machine/busy"]:
+        lines.insert(
+            0, f"**Busy machine** (1-minute load {res['machine/load_1min']:.1f}): not comparable.\n"
+        )
     lines += model_table(res)
     atomic_write_bytes(out.with_suffix(".md"), ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))
