@@ -20,10 +20,12 @@ from bevlab.data.datamodule import (
     BEVDataModule,
     NuScenesDataModule,
     SyntheticDataModule,
+    VSSimDataModule,
     report_skipped,
 )
 from bevlab.data.encodings import atomic_write_bytes
 from bevlab.data.synthetic import TargetConfig, check_label_fraction
+from bevlab.data.vssim import viewpoint_name
 from bevlab.geometry import BEVGrid
 from bevlab.lit.callbacks import StepTimer, Visualiser
 from bevlab.lit.checkpointing import AtomicCheckpointIO, SaveOnInterrupt
@@ -63,6 +65,22 @@ def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> BEVD
             size=tuple(d.image_size),
             depth_source=d.depth_source,
             pv_source=d.pv_source,
+            **common,
+        )
+    if cfg.dataset.kind == "vssim":
+        d = cfg.dataset
+        if rig is None and d.world.get("rig_sampler"):
+            raise ValueError(
+                "dataset.world.rig_sampler: random rigs exist only in the synthetic world; "
+                "recorded VS-Sim has its 8 viewpoints (use dataset=synthetic_vssim)"
+            )
+        rigs = [rig] if rig is not None else d.world.rig
+        return VSSimDataModule(
+            root=d.root,
+            viewpoints=[viewpoint_name(r) for r in ([rigs] if isinstance(rigs, str) else rigs)],
+            class_names=list(d.class_names),
+            grid=bev_grid(cfg),
+            tags=d.carla_tags,
             **common,
         )
     if cfg.dataset.kind != "synthetic":

@@ -18,6 +18,7 @@ from bevlab.data.synthetic import (
     check_label_fraction,
     label_fraction,
 )
+from bevlab.data.vssim import VSSimSequences
 from bevlab.world.generate import cache_root, generate
 from bevlab.world.spec import DatasetSpec
 
@@ -203,6 +204,40 @@ class NuScenesDataModule(BEVDataModule):
             with_targets=rendbev or (not train and rendering_inputs),
             depth_source=self.depth_source,
             pv_source=self.pv_source,
+            seed=self.seed,
+            on_error=self.on_error,
+        )
+
+
+class VSSimDataModule(BEVDataModule):
+    """VS-Sim (CARLA) in bevlab's layout (``bevlab.data.vssim``), one or several viewpoints;
+    the val split is the layout's val, or its test split when there is none."""
+
+    def __init__(
+        self,
+        root: str,
+        viewpoints: list[str],
+        class_names: list[str],
+        grid,
+        tags: str = "new",
+        **kwargs,
+    ):
+        super().__init__(**kwargs)
+        self.root, self.viewpoints, self.tags = Path(root), list(viewpoints), tags
+        self.class_names, self.grid = list(class_names), grid
+
+    def make_split(self, split: str, targets: TargetConfig, train: bool) -> VSSimSequences:
+        rendbev = train and self.mode == "rendbev"
+        return VSSimSequences(
+            self.root,
+            split,
+            self.viewpoints,
+            self.class_names,
+            self.grid,
+            targets,
+            load_bev=not rendbev,
+            with_targets=rendbev or not train,
+            tags=self.tags,
             seed=self.seed,
             on_error=self.on_error,
         )

@@ -32,7 +32,7 @@ PROFILES = ("smoke", "quick", "full")
 # What the matrix adds to a profile. quick: 200 steps per run (the quick profile trains 500)
 # so that the 33 runs fit 3 hours on a 2-core CPU (about 1.1 s per step at quick sizes).
 MATRIX_OVERRIDES = {"smoke": (), "quick": ("trainer.max_steps=200",), "full": ()}
-REAL_READERS = ("nuscenes",)  # the real datasets bevlab can read (data/ adapters)
+REAL_READERS = ("nuscenes", "vssim")  # the real datasets bevlab can read (data/ adapters)
 NAMES = {"nuscenes": "nuScenes", "kitti360": "KITTI-360", "vssim": "VS-Sim"}
 
 
