@@ -270,3 +270,16 @@ def test_smoke_matrix_of_every_table(tmp_path):
         assert n_ours == sum(1 for r in t.rows if not r.published)
         assert n_thesis == (len(values.paper_rows(t)) if t.thesis else 0) or t.id.startswith("4.2-")
     assert "bevlab **not measured**" not in md
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--tables", "9.9", "--no-train"], "--tables: no table '9.9'; expected one of"),
+        (["--profile", "fast"], "argument --profile: invalid choice: 'fast'"),
+    ],
+)
+def test_bad_arguments_name_the_option(args, message, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(args)
+    assert e.value.code == 2 and message in capsys.readouterr().err

@@ -23,7 +23,7 @@ def select(ids: str | None) -> list[tables.Table]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bevlab.report", description=__doc__)
-    ap.add_argument("--profile", default="quick", help="smoke | quick | full")
+    ap.add_argument("--profile", default="quick", choices=matrix.PROFILES)
     ap.add_argument("--tables", default=None, help="comma-separated table ids (default: all)")
     ap.add_argument("--out", default="reports", help="reports root (reports/<profile>/)")
     ap.add_argument("--no-train", action="store_true", help="only write what finished runs give")
@@ -31,7 +31,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     register_resolvers()
     t0 = time.time()
-    chosen = select(args.tables)
+    try:
+        chosen = select(args.tables)
+    except KeyError as e:
+        ap.error(f"--tables: {e.args[0]}")
     extra = tuple(args.overrides)
     datasets = {r.dataset or t.dataset for t in chosen for r in t.rows if r.run is not None}
     sources = {d: matrix.data_source(d, extra) for d in sorted(datasets)}
@@ -66,17 +69,18 @@ def main(argv: list[str] | None = None) -> int:
             write.header(t),
             [write.cells(t, r) for r in rows],
         )
-    made = [figures.label_fraction_figure(res, out), figures.viewpoint_figure(res, out)]
-    qual_job = next((j for r, j in jobs.items() if r.experiment == "nuscenes_5pct"), None)
-    if qual_job is not None:
-        made.append(figures.qualitative_figure(qual_job.run_dir, out))
-    sections.append("Figures: " + ", ".join(f"`{p.name}`" for p in made if p is not None) + ".")
+    sections.append(make_figures(res, jobs, out))
     sections.append(write.runs_section(jobs, status))
     sections.append(
         write.trends_section(trends.check_trends(res, "bevlab"), trends.check_trends(res, "thesis"))
     )
     sections.append(write.targets_section(trends.check_trends(res, "bevlab", trends.TARGETS)))
-    sections.append(f"Wall time of this invocation: {matrix.format_duration(time.time() - t0)}.")
+    spent = sum((j.record() or {}).get("wall_time_s", 0.0) for j in jobs.values())
+    sections.append(
+        f"Wall time of this invocation: {matrix.format_duration(time.time() - t0)}; of all "
+        f"{len(jobs)} runs (their own records, over every invocation): "
+        f"{matrix.format_duration(spent)}."
+    )
     (out / "tables.md").write_text("\n\n".join(sections) + "\n")
     failed = [j.name for r, j in jobs.items() if status.get(r) == "failed"]
     print(
@@ -84,6 +88,29 @@ def main(argv: list[str] | None = None) -> int:
         f"{f', {len(failed)} failed' if failed else ''})"
     )
     return 1 if failed else 0
+
+
+def make_figures(res: dict, jobs: dict, out: Path) -> str:
+    """Draw the figures; one that fails is reported (in tables.md and on the console) and
+    the report is written all the same."""
+    made, failed = [], []
+    qual = next((j for r, j in jobs.items() if r.experiment == "nuscenes_5pct"), None)
+    for name, draw in (
+        ("label_fraction.png", lambda: figures.label_fraction_figure(res, out)),
+        ("viewpoints.png", lambda: figures.viewpoint_figure(res, out)),
+        ("qualitative.png", lambda: qual and figures.qualitative_figure(qual.run_dir, out)),
+    ):
+        try:
+            if draw():
+                made.append(f"`{name}`")
+        except Exception as e:  # a figure must not cost the tables
+            print(f"[report] figure {name} failed: {type(e).__name__}: {e}")
+            failed.append(f"`{name}` ({type(e).__name__}: {e})")
+    return (
+        "Figures: "
+        + (", ".join(made) or "none")
+        + (f". Failed: {'; '.join(failed)}." if failed else ".")
+    )
 
 
 if __name__ == "__main__":
