@@ -29,10 +29,15 @@ def count_multiclass(targets: torch.Tensor, valid: torch.Tensor, num_classes: in
     return torch.bincount(t.flatten(), minlength=num_classes).double()
 
 
-def class_valid(valid: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
-    """A valid mask (B, *spatial) or (B, C, *spatial) as (B, C, *spatial) like ``like``."""
-    v = valid if valid.dim() == like.dim() else valid.unsqueeze(1)
-    return v.expand_as(like).to(like.dtype)
+def class_valid(valid: torch.Tensor, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """A valid mask (B, *spatial) or (B, C, *spatial) as a float mask that broadcasts to
+    ``like`` (B, C, *spatial), kept at its own size (a shared mask is not copied per
+    class), and the number of valid elements of ``like`` it stands for."""
+    if valid.dim() == like.dim():
+        v = valid.to(like.dtype)
+        return v, v.sum()
+    v = valid.unsqueeze(1).to(like.dtype)
+    return v, v.sum() * like.shape[1]
 
 
 class BalancedBCE(nn.Module):
@@ -59,8 +64,8 @@ class BalancedBCE(nn.Module):
             pos_weight=self.pos_weight.view(shape),
             reduction="none",
         )
-        v = class_valid(valid, loss)
-        return (loss * v).sum() / v.sum().clamp(min=1.0)
+        v, n = class_valid(valid, loss)
+        return (loss * v).sum() / n.clamp(min=1.0)
 
 
 class WeightedCE(nn.Module):
@@ -126,7 +131,7 @@ class Dice(nn.Module):
                 .movedim(-1, 1)
                 .to(p.dtype)
             )
-        v = class_valid(valid, p)
+        v, _ = class_valid(valid, p)
         dims = [0] + list(range(2, p.dim()))
         inter = (p * t * v).sum(dims)
         denom = ((p + t) * v).sum(dims)
