@@ -34,6 +34,7 @@ from bevlab.losses import count_multiclass, count_multilabel
 from bevlab.losses.motion import dynamic_class_mask
 from bevlab.metrics import MaskedIoU
 from bevlab.models.baselines import IPM, DepthUnprojection
+from bevlab.models.heads import FlowHead
 
 
 def bev_grid(cfg: DictConfig) -> BEVGrid:
@@ -126,7 +127,7 @@ def check_job(cfg: DictConfig) -> None:
         instantiate(t.term, _partial_=True)(num_classes=len(names))
     if cfg.mode == "rendbev":
         instantiate(cfg.renderer, _partial_=True)(grid=grid, multilabel=cfg.dataset.multilabel)
-        motion_mask(cfg)
+        motion_setup(cfg)
 
 
 def build_task(cfg: DictConfig, mode: str, init_ckpt: str | None = None) -> BEVTask:
@@ -158,18 +159,37 @@ def build_task(cfg: DictConfig, mode: str, init_ckpt: str | None = None) -> BEVT
         max_steps=cfg.trainer.max_steps,
         init_ckpt=init_ckpt,
         on_nonfinite=cfg.trainer.get("on_nonfinite", "stop"),
-        dynamic_classes=motion_mask(cfg) if mode == "rendbev" else None,
+        **(motion_setup(cfg, model) if mode == "rendbev" else {}),
     )
 
 
-def motion_mask(cfg: DictConfig):
-    """The (C,) dynamic-class mask of ``+motion=mask``, None without a ``motion`` block."""
+def motion_setup(cfg: DictConfig, model=None) -> dict:
+    """BEVTask's arguments of motion-aware RendBEV (``+motion=mask`` or ``+motion=flow``);
+    none without a ``motion`` block. ``model`` None: check the config only."""
     motion = cfg.get("motion")
     if motion is None:
-        return None
-    if motion.strategy != "mask":
-        raise ValueError(f"motion.strategy: expected 'mask', got '{motion.strategy}'")
-    return dynamic_class_mask(list(cfg.dataset.class_names), list(motion.dynamic_classes))
+        return {}
+    if motion.strategy == "mask":
+        return {
+            "dynamic_classes": dynamic_class_mask(
+                list(cfg.dataset.class_names), list(motion.dynamic_classes)
+            )
+        }
+    if motion.strategy != "flow":
+        raise ValueError(f"motion.strategy: expected 'mask' or 'flow', got '{motion.strategy}'")
+    if "DepthRenderer" not in str(cfg.renderer.get("_target_", "")):
+        raise ValueError(
+            f"motion.strategy=flow: the BEV flow is followed by the depth renderer only "
+            f"(renderer=depth), got renderer._target_={cfg.renderer.get('_target_')}"
+        )
+    if model is None:
+        return {}
+    if not hasattr(model, "features"):
+        raise ValueError("motion.strategy=flow: the model must expose features() (BEVNetwork)")
+    return {
+        "flow_head": FlowHead(model.decoder.out_channels, motion.hidden),
+        "flow_smoothness": float(motion.smoothness),
+    }
 
 
 def estimate_class_weights(

@@ -211,5 +211,19 @@ def test_rendbev_with_motion_masking_trains(shared, dataset):
 
 
 def test_motion_strategy_is_checked_before_work(shared):
-    with pytest.raises(ValueError, match="motion.strategy: expected 'mask', got 'flow'"):
-        train(_cfg(shared / "m", ["+motion=mask", "motion.strategy=flow"]), shared / "m")
+    with pytest.raises(ValueError, match="motion.strategy: expected 'mask' or 'flow', got 'spin'"):
+        train(_cfg(shared / "m", ["+motion=mask", "motion.strategy=spin"]), shared / "m")
+    with pytest.raises(ValueError, match="followed by the depth renderer only"):
+        train(_cfg(shared / "m", ["+motion=flow", "renderer=volumetric_step"]), shared / "m")
+    assert not list((shared / "m").glob("**/checkpoints"))
+
+
+def test_rendbev_with_bev_flow_trains_the_flow_head(shared):
+    run = shared / "flow"
+    run.mkdir()
+    cfg = _cfg(run, ["+motion=flow"])
+    m = train(cfg, run)
+    assert m["step"] == 4 and 0.0 <= m["val/mIoU"] <= 1.0
+    state = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)["state_dict"]
+    last = state["flow_head.3.weight"]
+    assert last.abs().sum() > 0  # it started at zero: the rendering loss moved it

@@ -50,3 +50,48 @@ def test_multilabel_terms_take_a_mask_per_class(term):
     other[:, [1, 3]] = 50.0
     assert term(other, target, m) == pytest.approx(term(logits, target, m).item())
     assert term(other, target, valid) != pytest.approx(term(logits, target, valid).item())
+
+
+def _renderer_inputs(B=1, S=2, H=6, W=8):
+    from bevlab.geometry import CameraMount, intrinsics_from_hfov
+
+    K = intrinsics_from_hfov(70.0, W, H).expand(B, S, 3, 3)
+    T_bev_cam = CameraMount(height=1.5).T_bev_cam().expand(B, 4, 4)
+    return torch.rand(B, S, H, W) * 10 + 3, K, torch.eye(4).expand(B, S, 4, 4), T_bev_cam
+
+
+def test_zero_flow_renders_as_without_flow():
+    from bevlab.geometry import BEVGrid
+    from bevlab.render import DepthRenderer
+
+    grid = BEVGrid(x=(1.0, 17.0), y=(8.0, -8.0), resolution=0.5)
+    r = DepthRenderer(grid)
+    bev = torch.randn(1, 3, *grid.shape)
+    args = _renderer_inputs()
+    a, va = r(bev, *args)
+    b, vb = r(bev, *args, flow=torch.zeros(1, 2, *grid.shape), tgt_dt=torch.tensor([[0.0, 0.5]]))
+    assert torch.equal(a, b) and torch.equal(va, vb)
+
+
+def test_constant_flow_moves_samples_back_by_flow_times_dt():
+    from bevlab.geometry import BEVGrid
+    from bevlab.render import DepthRenderer
+
+    grid = BEVGrid(x=(1.0, 17.0), y=(8.0, -8.0), resolution=0.5)
+    r = DepthRenderer(grid)
+    pts = torch.tensor([[[[5.0, 1.0, 0.2]], [[6.0, -2.0, 0.0]]]])  # (B=1, S=2, N=1, 3)
+    flow = torch.zeros(1, 2, *grid.shape)
+    flow[:, 0], flow[:, 1] = 4.0, -2.0  # 4 m/s forward, 2 m/s to the right
+    q = r._displace(pts, flow, torch.tensor([[0.5, -1.0]]))
+    assert torch.allclose(q[0, 0, 0], torch.tensor([3.0, 2.0, 0.2]))  # p - v * 0.5
+    assert torch.allclose(q[0, 1, 0], torch.tensor([10.0, -4.0, 0.0]))  # p - v * (-1)
+
+
+def test_flow_smoothness_is_zero_for_a_constant_flow():
+    from bevlab.losses.motion import flow_smoothness
+
+    assert flow_smoothness(torch.full((1, 2, 4, 5), 3.0)) == 0
+    f = torch.zeros(1, 2, 4, 5)
+    f[:, 0, :, 2:] = 1.0  # a step of 1 m/s between columns 1 and 2
+    # 4 of the 2 x 4 x 4 differences between neighbouring columns are 1, none between rows
+    assert flow_smoothness(f).item() == pytest.approx(4 / 32)

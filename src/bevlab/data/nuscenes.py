@@ -71,6 +71,7 @@ class Frame:
     T_world_cam: torch.Tensor  # (4, 4)
     K: torch.Tensor  # (3, 3) at the native image size
     size: tuple[int, int]  # native (W, H)
+    time: float = 0.0  # seconds (sample_data timestamp)
 
 
 class NuScenesIndex:
@@ -121,6 +122,7 @@ class NuScenesIndex:
             T_world_ego @ T_ego_cam,
             torch.tensor(c["camera_intrinsic"], dtype=torch.float32),
             (int(sd["width"]), int(sd["height"])),
+            sd["timestamp"] / 1e6,
         )
 
 
@@ -251,7 +253,8 @@ class NuScenesSequences(Dataset):
                 return self._lut[ids].permute(2, 0, 1), self._pv_ok[ids]
 
             g = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
-            out.update(target_frames(self.targets, T_world, t, tgt, K, depth_of, pv_of, g))
+            times = torch.tensor([fr.time for fr in frames], dtype=torch.float64)
+            out.update(target_frames(self.targets, T_world, t, tgt, K, depth_of, pv_of, g, times))
         if self.load_bev:
             path = self.labels_root / f"{f.token}.png"
             labels, valid = decode_multilabel(read_png(path), len(PON_CLASSES), path)

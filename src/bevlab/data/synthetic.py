@@ -5,7 +5,8 @@ One sample = one reference frame t of a sequence and its target frames t + offse
     image (3, H, W) float in [0, 1], K (3, 3), T_bev_cam (4, 4) nominal,
     tgt_depth (S, H, W) metres (0 = none), tgt_K (S, 3, 3), T_ref_tgt (S, 4, 4),
     tgt_semantics (S, C, H, W) bool (multilabel) or (S, H, W) long BEV ids (255 ignore),
-    tgt_valid (S, H, W) bool, tgt_is_ref (S,) bool (the target is frame t), occupancy (Z, Hb, Wb) bool when ``load_occupancy``, and,
+    tgt_valid (S, H, W) bool, tgt_is_ref (S,) bool (the target is frame t), tgt_dt (S,)
+    seconds from t, occupancy (Z, Hb, Wb) bool when ``load_occupancy``, and,
     only when ``load_bev``, bev_target
     ((C, Hb, Wb) bool or (Hb, Wb) long) and bev_valid (Hb, Wb); meta: sample ids.
 PV targets are mapped to BEV classes by the label scheme's ``pv_to_bev``.
@@ -77,13 +78,16 @@ def target_frames(
     depth_of: Callable[[int], torch.Tensor],
     pv_of: Callable[[int], tuple[torch.Tensor, torch.Tensor]],
     g: torch.Generator,
+    times: torch.Tensor,
 ) -> dict[str, torch.Tensor]:
     """The rendering-supervision keys of a sample with reference frame ``t`` and target
     frames ``tgt`` (indices into ``T_world`` (n, 4, 4), the true camera-to-world poses):
     depth (``depth_of(k)``: (H, W) metres, 0 = none) with the configured Gaussian noise,
     PV targets (``pv_of(k)``: BEV-class targets and their validity), relative poses
     T_ref_tgt with the configured per-target noise (the reference frame keeps its pose),
-    and ``tgt_is_ref`` (S,) bool: which target frames are the reference frame itself."""
+    ``tgt_is_ref`` (S,) bool: which target frames are the reference frame itself, and
+    ``tgt_dt`` (S,) seconds from the reference frame to each target (``times`` (n,): each
+    frame's time in seconds)."""
     depths, sems, valids = [], [], []
     for k in tgt:
         d = depth_of(k)
@@ -106,6 +110,7 @@ def target_frames(
         "tgt_semantics": torch.stack(sems),
         "tgt_valid": torch.stack(valids),
         "tgt_is_ref": torch.tensor([k == t for k in tgt]),
+        "tgt_dt": (times[tgt] - times[t]).float(),
     }
 
 
@@ -220,6 +225,7 @@ class SyntheticSequences(Dataset):
                         torch.from_numpy(read_png(self._path(seq_id, pv_dir, k)))
                     ),
                     torch.Generator().manual_seed(self.seed * 1_000_003 + i),
+                    torch.tensor([f["time"] for f in meta["frames"]], dtype=torch.float64),
                 )
             )
         if self.load_occupancy:

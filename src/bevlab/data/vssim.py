@@ -13,8 +13,10 @@ is ours (the synthetic world writes it: ``python -m bevlab.world.export_vssim``)
                               leftmost) and the class of each id
     <root>/splits/{train,val,test}.txt   one "<town>/<trajectory>" per line (val optional:
                               the test split is used)
-    <root>/<town>/<trajectory>/poses.json   [{"x", "y", "z", "pitch", "yaw", "roll"}, ...]:
-                              the ego vehicle in the CARLA world, one per frame
+    <root>/<town>/<trajectory>/poses.json   [{"x", "y", "z", "pitch", "yaw", "roll"[,
+                              "time"]}, ...]: the ego vehicle in the CARLA world, one per
+                              frame, and its time in seconds (default: the frame index,
+                              VS-Sim's 1 Hz)
     <root>/<town>/<trajectory>/<viewpoint>/rgb/{frame:06d}.png
                                            depth/{frame:06d}.png      CARLA depth (24-bit)
                                            semantic/{frame:06d}.png   CARLA tag in red
@@ -132,12 +134,16 @@ class VSSimSequences(Dataset):
         if not split_file.is_file():
             split_file = self.root / "splits" / "test.txt"  # no val split: the test split
         self.sequences = [s for s in split_file.read_text().split() if s]
-        self.poses = {}
+        self.poses, self.times = {}, {}
         self.index = []
         for s in self.sequences:
             f = self.root / s / "poses.json"
             try:
-                self.poses[s] = torch.stack([carla.transform(p) for p in json.loads(f.read_text())])
+                poses = json.loads(f.read_text())
+                self.poses[s] = torch.stack([carla.transform(p) for p in poses])
+                self.times[s] = torch.tensor(
+                    [p.get("time", float(k)) for k, p in enumerate(poses)], dtype=torch.float64
+                )
             except (OSError, ValueError, KeyError) as e:
                 raise ValueError(f"{f}: expected a list of CARLA transforms ({e})") from None
             n = len(self.poses[s])
@@ -220,7 +226,8 @@ class VSSimSequences(Dataset):
                 return ids, ids != IGNORE
 
             g = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
-            out.update(target_frames(self.targets, T_world, t, tgt, K, depth_of, pv_of, g))
+            times = self.times[seq]
+            out.update(target_frames(self.targets, T_world, t, tgt, K, depth_of, pv_of, g, times))
         if self.load_bev:
             path = self._file(seq, view, "bev", t)
             raw = torch.from_numpy(read_png(path).copy()).long()

@@ -17,7 +17,7 @@ import torch
 from torch import nn
 
 from bevlab.data.datamodule import report_skipped
-from bevlab.losses.motion import mask_dynamic
+from bevlab.losses.motion import flow_smoothness, mask_dynamic
 from bevlab.metrics import MaskedIoU
 
 
@@ -38,6 +38,8 @@ class BEVTask(L.LightningModule):
         init_ckpt: str | None = None,
         on_nonfinite: str = "stop",
         dynamic_classes: torch.Tensor | None = None,
+        flow_head: nn.Module | None = None,
+        flow_smoothness: float = 0.0,
     ):
         super().__init__()
         if on_nonfinite not in ("stop", "skip"):
@@ -49,10 +51,14 @@ class BEVTask(L.LightningModule):
         if mode == "rendbev" and renderer is None:
             raise ValueError("mode=rendbev needs a renderer (config group 'renderer')")
         self.model, self.renderer = model, renderer
-        # (C,) bool: classes supervised on the reference frame only (motion masking), or None
+        # motion-aware RendBEV: (C,) bool of classes supervised on the reference frame only
+        # (masking), or a BEV flow head on the network's features that the renderer follows
         self.dynamic_classes = dynamic_classes
+        self.flow_head = flow_head
         self.loss_terms = nn.ModuleDict(loss_terms)
         self.loss_weights = dict(loss_weights)
+        if flow_head is not None:
+            self.loss_weights["flow_smoothness"] = flow_smoothness
         self.mode, self.num_classes, self.multilabel = mode, num_classes, multilabel
         self.class_names = list(class_names)
         self.lr, self.weight_decay, self.max_steps = lr, weight_decay, max_steps
@@ -99,7 +105,12 @@ class BEVTask(L.LightningModule):
 
     def _losses(self, batch: dict) -> dict[str, torch.Tensor]:
         t0 = time.perf_counter()
-        bev = self(batch)
+        flow = None
+        if self.flow_head is not None and self.mode == "rendbev":
+            feats = self.model.features(batch["image"], batch["K"], batch["T_bev_cam"])
+            bev, flow = self.model.head(feats), self.flow_head(feats)
+        else:
+            bev = self(batch)
         t1 = time.perf_counter()
         if self.mode == "rendbev":
             if "bev_target" in batch:
@@ -107,6 +118,8 @@ class BEVTask(L.LightningModule):
                     "mode=rendbev received a batch with BEV labels: no BEV label may reach training"
                 )
             extra = {"occupancy": batch["occupancy"]} if "occupancy" in batch else {}
+            if flow is not None:
+                extra.update(flow=flow, tgt_dt=batch["tgt_dt"])
             pred, valid = self.renderer(
                 bev,
                 batch["tgt_depth"],
@@ -131,6 +144,8 @@ class BEVTask(L.LightningModule):
         else:
             pred, target, valid = bev, batch["bev_target"], batch["bev_valid"]
         out = {name: term(pred, target, valid) for name, term in self.loss_terms.items()}
+        if flow is not None:
+            out["flow_smoothness"] = flow_smoothness(flow)
         self.timing["forward"] += t1 - t0
         self.timing["render_loss"] += time.perf_counter() - t1
         self.timing["n"] += 1

@@ -1,10 +1,13 @@
-"""Supervision masks for moving objects (beyond the thesis, Section 3.4.4's limitation).
+"""Moving objects in RendBEV (beyond the thesis, Section 3.4.4's limitation): supervision
+masks and the BEV-flow prior.
 
 RendBEV renders the reference frame's BEV into other frames as if the scene were static;
 an object that moved between t and t' is then supervised at the wrong place (its class
 where it is at t', "not it" where it was at t), which blurs objects along their motion.
 ``mask_dynamic``: classes that move are supervised only on target frames that are the
-reference frame itself (t' = t), static classes on every target frame.
+reference frame itself (t' = t), static classes on every target frame. The other
+strategy predicts a BEV flow that the renderer follows (``DepthRenderer(flow=...)``);
+``flow_smoothness`` is its optional prior.
 """
 
 from __future__ import annotations
@@ -46,3 +49,11 @@ def mask_dynamic(
     C = dynamic.shape[0]
     labelled_dynamic = dynamic[target.clamp(max=C - 1)] & (target < C)
     return valid & (ref | ~labelled_dynamic)
+
+
+def flow_smoothness(flow: torch.Tensor) -> torch.Tensor:
+    """Mean absolute difference of BEV flow (B, 2, Hb, Wb) between neighbouring cells
+    (total variation, m/s per cell): objects move as a whole, the ground does not move."""
+    dx = (flow[:, :, 1:] - flow[:, :, :-1]).abs().mean()
+    dy = (flow[:, :, :, 1:] - flow[:, :, :, :-1]).abs().mean()
+    return dx + dy

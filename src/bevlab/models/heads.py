@@ -1,4 +1,6 @@
-"""Segmentation head: (B, in_channels, Hb, Wb) -> logits (B, num_classes, Hb, Wb).
+"""Heads on BEV features (B, in_channels, Hb, Wb).
+
+``SegmentationHead`` -> logits (B, num_classes, Hb, Wb).
 
 Simple-BEV's head (3x3 conv, InstanceNorm, ReLU, 1x1 conv); its auxiliary centreness and
 offset heads are not built. Logits are read per class with a sigmoid (multilabel) or a
@@ -19,3 +21,19 @@ class SegmentationHead(nn.Sequential):
             nn.ReLU(inplace=True),
             nn.Conv2d(h, num_classes, 1),
         )
+
+
+class FlowHead(nn.Sequential):
+    """BEV flow (motion-aware RendBEV): (B, in_channels, Hb, Wb) -> (B, 2, Hb, Wb), the
+    velocity of what occupies each cell at the reference time, m/s along the BEV frame's
+    x (forward) and y (left). The last convolution starts at zero: no motion."""
+
+    def __init__(self, in_channels: int, hidden: int = 32):
+        super().__init__(
+            nn.Conv2d(in_channels, hidden, 3, padding=1, bias=False),
+            nn.BatchNorm2d(hidden),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(hidden, 2, 1),
+        )
+        nn.init.zeros_(self[-1].weight)
+        nn.init.zeros_(self[-1].bias)

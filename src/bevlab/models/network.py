@@ -36,7 +36,11 @@ class BEVNetwork(nn.Module):
         self.decoder = decoder(in_channels=self.view_transformer.out_channels)
         self.head = head(in_channels=self.decoder.out_channels, num_classes=num_classes)
 
-    def forward(self, image: torch.Tensor, K: torch.Tensor, T_bev_cam: torch.Tensor):
+    def features(self, image: torch.Tensor, K: torch.Tensor, T_bev_cam: torch.Tensor):
+        """The decoder's BEV features (B, decoder.out_channels, Hb, Wb), before the head
+        (other heads, e.g. BEV flow, read them too)."""
         feats = self.encoder(image)
-        bev = self.view_transformer(feats, K, T_bev_cam, tuple(image.shape[-2:]))
-        return self.head(self.decoder(bev))
+        return self.decoder(self.view_transformer(feats, K, T_bev_cam, tuple(image.shape[-2:])))
+
+    def forward(self, image: torch.Tensor, K: torch.Tensor, T_bev_cam: torch.Tensor):
+        return self.head(self.features(image, K, T_bev_cam))

@@ -18,6 +18,7 @@ class DepthRenderer(nn.Module):
             surfaces unproject onto footprint edges; a small push lands them inside).
         z_band: optional (low, high) BEV-frame heights of points that are supervised.
         output: ``logits`` (sample the logits) or ``probs`` (sample sigmoid/softmax).
+        flow_iterations: fixed-point steps of the BEV-flow displacement (with ``flow``).
     """
 
     def __init__(
@@ -27,8 +28,10 @@ class DepthRenderer(nn.Module):
         z_band: tuple[float, float] | None = None,
         output: str = "logits",
         multilabel: bool = True,
+        flow_iterations: int = 2,
     ):
         super().__init__()
+        self.flow_iterations = flow_iterations
         if output not in ("logits", "probs"):
             raise ValueError(f"renderer.output: expected 'logits' or 'probs', got '{output}'")
         self.grid, self.push, self.z_band, self.output, self.multilabel = (
@@ -46,12 +49,18 @@ class DepthRenderer(nn.Module):
         tgt_K: torch.Tensor,
         T_ref_tgt: torch.Tensor,
         T_bev_cam: torch.Tensor,
+        flow: torch.Tensor | None = None,
+        tgt_dt: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """
         Args:
             bev: (B, C, Hb, Wb); tgt_depth: (B, S, H, W) z-depth metres (<= 0: none);
             tgt_K: (B, S, 3, 3); T_ref_tgt: (B, S, 4, 4) target camera -> reference camera;
             T_bev_cam: (B, 4, 4) reference camera -> BEV.
+            flow: optional (B, 2, Hb, Wb) BEV velocity (m/s, BEV x and y) and tgt_dt (B, S)
+                seconds from the reference to each target frame: a point seen at p at time
+                t + dt is sampled where it was at t, q = p - flow(q) dt (``flow_iterations``
+                fixed-point steps from q = p), so moving objects can stay sharp.
         Returns:
             rendered (B, S, C, H, W) and valid (B, S, H, W).
         """
@@ -65,7 +74,25 @@ class DepthRenderer(nn.Module):
             pts = pts + self.push * pts / pts.norm(dim=-1, keepdim=True).clamp(min=1e-6)
         T = T_bev_cam[:, None] @ T_ref_tgt  # (B, S, 4, 4)
         pts = pts @ T[..., :3, :3].transpose(-1, -2) + T[..., None, :3, 3]
+        if flow is not None:
+            pts = self._displace(pts, flow, tgt_dt)
         vals, valid = sample_bev(bev, pts.reshape(B, S * H * W, 3), self.grid, self.z_band)
         valid = valid & (depth.reshape(B, -1) > 0)
         C = bev.shape[1]
         return vals.reshape(B, C, S, H, W).transpose(1, 2), valid.reshape(B, S, H, W)
+
+    def _displace(
+        self, pts: torch.Tensor, flow: torch.Tensor, tgt_dt: torch.Tensor
+    ) -> torch.Tensor:
+        """Points (B, S, N, 3) in the BEV frame at target times -> where they were at the
+        reference time, by the BEV flow (module ``forward``)."""
+        B, S, N, _ = pts.shape
+        dt = tgt_dt.to(pts.dtype)[:, :, None, None]  # (B, S, 1, 1)
+        xy = pts[..., :2]
+        q = xy
+        for _ in range(self.flow_iterations):
+            v, _ = sample_bev(
+                flow, torch.cat([q, pts[..., 2:]], -1).reshape(B, S * N, 3), self.grid
+            )
+            q = xy - v.reshape(B, 2, S, N).permute(0, 2, 3, 1) * dt
+        return torch.cat([q, pts[..., 2:]], -1)

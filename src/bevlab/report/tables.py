@@ -356,14 +356,14 @@ TABLES: tuple[Table, ...] = (
     ),
     Table(
         "motion",
-        "bevlab: moving objects, static world vs plain RendBEV vs masking",
+        "bevlab: moving objects, static world vs plain RendBEV vs masking vs BEV flow",
         "synthetic_nuscenes",
         NUSCENES,
         (
             Row("static world (upper reference)", Run("motion_static"), bevlab=True),
             Row("moving world, plain RendBEV", Run("motion_plain"), bevlab=True),
             Row("moving world, dynamic-class masking", Run("motion_mask"), bevlab=True),
-            Row("moving world, BEV flow", bevlab=True, note="the BEV flow head is not built yet"),
+            Row("moving world, BEV flow", Run("motion_flow"), bevlab=True),
         ),
         extra="split",
         thesis=False,

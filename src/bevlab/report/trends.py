@@ -138,22 +138,25 @@ TRENDS: tuple[tuple[str, Callable[[Results, str], tuple[bool, str]]], ...] = (
 
 
 def motion_recovered(res: Results, src: str) -> tuple[bool, str]:
+    """The better of masking and BEV flow against plain RendBEV, static world as the top."""
     t = by_id("motion")
-    static, plain, masked = (
+    static, plain, masked, flow = (
         _split_mean(t, _row(res, "motion", m, src))
         for m in (
             "static world (upper reference)",
             "moving world, plain RendBEV",
             "moving world, dynamic-class masking",
+            "moving world, BEV flow",
         )
     )
     lost = static[1] - plain[1]
-    recovered = (masked[1] - plain[1]) / lost if lost > 0 else float("nan")
-    ok = lost > 0 and recovered >= 0.5 and masked[0] >= plain[0] - 0.5
+    name, best = max((("masking", masked), ("flow", flow)), key=lambda x: x[1][1])
+    recovered = (best[1] - plain[1]) / lost if lost > 0 else float("nan")
+    ok = lost > 0 and recovered >= 0.5 and best[0] >= plain[0] - 0.5
     return ok, (
-        f"object IoU static {static[1]:.1f}, plain {plain[1]:.1f}, masking {masked[1]:.1f} "
-        f"(recovered {100 * recovered:.0f} % of the loss); layout {static[0]:.1f} / "
-        f"{plain[0]:.1f} / {masked[0]:.1f}"
+        f"object IoU static {static[1]:.1f}, plain {plain[1]:.1f}, masking {masked[1]:.1f}, "
+        f"flow {flow[1]:.1f}; the better ({name}) recovers {100 * recovered:.0f} % of the "
+        f"loss; layout {static[0]:.1f} / {plain[0]:.1f} / {masked[0]:.1f} / {flow[0]:.1f}"
     )
 
 
@@ -169,8 +172,9 @@ def random_rigs_robust(res: Results, src: str) -> tuple[bool, str]:
 # bevlab's own targets (beyond the thesis), checked on bevlab's numbers only
 TARGETS: tuple[tuple[str, Callable[[Results, str], tuple[bool, str]]], ...] = (
     (
-        "moving objects: masking recovers at least half of the object IoU that plain RendBEV "
-        "loses between the static and the moving world, without losing layout IoU (0.5 points)",
+        "moving objects: the better strategy (masking or BEV flow) recovers at least half of the "
+        "object IoU that plain RendBEV loses between the static and the moving world, without "
+        "losing layout IoU (0.5 points)",
         motion_recovered,
     ),
     (

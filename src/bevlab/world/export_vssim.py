@@ -85,7 +85,7 @@ def export(
                     write_png(dst / "bev" / name, read_png(src / "bev" / name))
                 poses = [
                     carla.from_pose(torch.tensor(f["T_world_cam"], dtype=torch.float64)
-                                    @ invert(T_bev_cam))
+                                    @ invert(T_bev_cam)) | {"time": f["time"]}
                     for f in meta["frames"]
                 ]  # fmt: skip
                 pose_file = out / traj / "poses.json"
