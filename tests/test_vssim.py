@@ -137,6 +137,9 @@ def test_unknown_viewpoint_and_misaligned_grid_are_named(exported):
     with pytest.raises(ValueError, match=r"bev.json: the BEV masks' grid .* does not contain"):
         VSSimSequences(tmp / "vssim", "val", ["default"], ["road"],
                        BEVGrid(x=(1.25, 32.75), y=(16.0, -16.0), resolution=0.5))  # fmt: skip
+    with pytest.raises(ValueError, match=r"bev.json: the BEV masks' grid .* does not contain"):
+        VSSimSequences(tmp / "vssim", "val", ["default"], ["road"],
+                       BEVGrid(x=(1.0, 40.0), y=(16.0, -16.0), resolution=0.5))  # fmt: skip
 
 
 def test_vssim_recipe_trains_on_the_exported_layout(exported):

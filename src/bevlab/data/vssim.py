@@ -174,6 +174,12 @@ class VSSimSequences(Dataset):
             round((b["x"][1] - b["x"][0]) / res),
             round((b["y"][0] - b["y"][1]) / res),
         )
+        (Hb, Wb), (rows, cols) = g.shape, self._bev_grid_shape
+        if r0 < -1e-3 or c0 < -1e-3 or round(r0) + Hb > rows or round(c0) + Wb > cols:
+            raise ValueError(
+                f"{path}: the BEV masks' grid (x {b['x']}, y {b['y']}) does not contain "
+                f"dataset.grid (x {list(g.x)}, y {list(g.y)})"
+            )
         return lut, (round(r0), round(c0))
 
     def __len__(self) -> int:
