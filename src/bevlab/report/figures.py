@@ -55,6 +55,12 @@ def label_fraction_figure(res: Results, out: Path) -> Path:
     return path
 
 
+def _by_method(rows: list[RowValues], methods: list[str], source: str) -> list[float]:
+    """The mean of each method's row of ``source`` (NaN where there is none)."""
+    means = {r.method: r.mean for r in rows if r.source == source}
+    return [np.nan if means.get(m) is None else means[m] for m in methods]
+
+
 def viewpoint_figure(res: Results, out: Path) -> Path:
     """Seen (left) and unseen (right) viewpoints: the Default-trained model, the mixed model
     and bevlab's random-rig model (bars, bevlab), the thesis' two models (markers)."""
@@ -76,24 +82,16 @@ def viewpoint_figure(res: Results, out: Path) -> Path:
         for k, (label, t_seen, t_unseen) in enumerate(models):
             tid = t_seen if col == 1 else t_unseen
             rows = res.get(tid, [])
-            ours = [
-                next((r.mean for r in rows if r.method == n and r.source == "bevlab"), None)
-                for n in names
-            ]
             ax.bar(
                 x + (k - 1) * 0.27,
-                [np.nan if v is None else v for v in ours],
+                _by_method(rows, names, "bevlab"),
                 0.27,
                 label=f"{label}, bevlab",
             )
             if k < 2:
-                paper = [
-                    next((r.mean for r in rows if r.method == n and r.source == "thesis"), None)
-                    for n in names
-                ]
                 ax.plot(
                     x + (k - 1) * 0.27,
-                    [np.nan if v is None else v for v in paper],
+                    _by_method(rows, names, "thesis"),
                     "k^v"[k],
                     label=f"{label}, thesis",
                 )

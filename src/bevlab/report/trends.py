@@ -103,12 +103,16 @@ def noise_costs(res: Results, src: str) -> tuple[bool, str]:
     )
 
 
+def _drops(res: Results, table: str, viewpoints: tuple[str, ...], src: str) -> dict[str, float]:
+    """Relative mIoU lost (%) on each viewpoint against the Default viewpoint of ``table``."""
+    default = _row(res, table, "Default", src).mean
+    return {n: 100 * (default - _row(res, table, n, src).mean) / default for n in viewpoints}
+
+
 def pitch_costs_more(res: Results, src: str) -> tuple[bool, str]:
-    default = _row(res, "4.2", "Default", src).mean
-    drop = {
-        n: 100 * (default - _row(res, "4.2", n, src).mean) / default
-        for n in ("Bottom", "Top-Left", "Pitch --", "Pitch -", "Pitch +", "Pitch ++")
-    }
+    drop = _drops(
+        res, "4.2", ("Bottom", "Top-Left", "Pitch --", "Pitch -", "Pitch +", "Pitch ++"), src
+    )
     shifts, pitches = [drop["Bottom"], drop["Top-Left"]], [drop[k] for k in drop if "Pitch" in k]
     return min(pitches) > max(shifts), (
         "4.2 change vs Default: " + ", ".join(f"{k} {-v:+.0f} %" for k, v in drop.items())
@@ -161,11 +165,7 @@ def motion_recovered(res: Results, src: str) -> tuple[bool, str]:
 
 
 def random_rigs_robust(res: Results, src: str) -> tuple[bool, str]:
-    default = _row(res, "4.2-random", "Default", src).mean
-    drops = {
-        n: 100 * (default - _row(res, "4.2-random", n, src).mean) / default
-        for n in ("Pitch --", "Pitch -", "Pitch +", "Pitch ++")
-    }
+    drops = _drops(res, "4.2-random", ("Pitch --", "Pitch -", "Pitch +", "Pitch ++"), src)
     return max(drops.values()) <= 10.0, ", ".join(f"{k} {-v:+.1f} %" for k, v in drops.items())
 
 
