@@ -199,20 +199,25 @@ def test_a_broken_trend_is_reported(tmp_path):
     assert f.verdict == "does not hold" and "t 99.0" in f.numbers
 
 
-def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
-    """Two tables end to end on the smoke profile (two training runs), then again: every run
-    is reused and the tables are the same."""
-    args = [
+def _smoke_args(tmp_path, *extra: str) -> list[str]:
+    """The report's command line on the smoke profile, writing under ``tmp_path`` (the
+    synthetic datasets come from the shared cache)."""
+    return [
         "--profile",
         "smoke",
-        "--tables",
-        "3.1,4.2",
+        *extra,
         "--out",
         str(tmp_path / "reports"),
         f"paths.output_dir={tmp_path}/out",
         f"paths.data_dir={tmp_path}/data",
         "paths.cache_dir=data/cache",
     ]
+
+
+def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
+    """Two tables end to end on the smoke profile (two training runs), then again: every run
+    is reused and the tables are the same."""
+    args = _smoke_args(tmp_path, "--tables", "3.1,4.2")
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "run 1/2 started: +experiment=nuscenes_5pct" in out and "run 2/2 finished" in out
@@ -250,15 +255,7 @@ def test_a_failed_run_is_reported_and_the_matrix_goes_on(tmp_path):
 
 @pytest.mark.slow
 def test_smoke_matrix_of_every_table(tmp_path):
-    args = [
-        "--profile",
-        "smoke",
-        "--out",
-        str(tmp_path / "reports"),
-        f"paths.output_dir={tmp_path}/out",
-        f"paths.data_dir={tmp_path}/data",
-        "paths.cache_dir=data/cache",
-    ]
+    args = _smoke_args(tmp_path)
     assert main(args) == 0
     md = (tmp_path / "reports" / "smoke" / "tables.md").read_text()
     for t in ALL:
