@@ -17,7 +17,9 @@ run (these machines are noisy). Figures so far:
     * scaling of render+loss (forward + backward) with target frames (1, 3, 8) and image
       size (1x, 4x pixels), and of volumetric rendering with samples per ray (16, 32, 64):
       each as the cost per unit of work at the largest setting over the smallest (1.0 is
-      linear; fixed overheads make it smaller).
+      linear; fixed overheads make it smaller);
+    * a RendBEV training step with volumetric rendering through a density field (m = 32,
+      64) against the depth-based step (KITTI-360-like world): time ratio and memory.
 A busy machine (1-minute load above a quarter of the cores before the run) is reported
 in the results and on the console: its figures are not comparable.
 """
@@ -241,6 +243,62 @@ def bench_training_step(device: str, steps: int = 30) -> dict:
     }
 
 
+def bench_volumetric_step(device: str, sync) -> dict:
+    """One RendBEV training step (forward, render+loss, backward, optimiser) on the
+    KITTI-360-like quick world with depth-based rendering and with volumetric rendering
+    through a density field (``renderer=volumetric_field``, m = 32 and 64 samples; an
+    untrained field costs what a trained one does): seconds, and the peak rise of resident
+    memory during a step (CPU) or of allocated memory (CUDA)."""
+    import tempfile
+
+    from hydra.utils import instantiate
+
+    from bevlab.run import build_datamodule, build_task
+    from bevlab.sweep.trial import compose_train
+
+    base = ["profile=quick", "+experiment=kitti360_rendbev", "dataset=synthetic_kitti360"]
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, extra in (
+            ("depth", []),
+            ("volumetric_32", ["renderer=volumetric_field", "renderer.samples=32"]),
+            ("volumetric_64", ["renderer=volumetric_field", "renderer.samples=64"]),
+        ):
+            cfg = compose_train([*base, *extra])
+            if extra:
+                field = instantiate(cfg.field.model)
+                ckpt = Path(tmp) / "field.ckpt"
+                sd = {f"field.{k}": v for k, v in field.state_dict().items()}
+                torch.save({"state_dict": sd}, ckpt)
+                cfg.renderer.density.checkpoint = str(ckpt)
+            dm = build_datamodule(cfg, "rendbev")
+            dm.prepare_data()
+            dm.setup("fit")
+            batch = next(iter(dm.train_dataloader()))
+            batch = {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
+            task = build_task(cfg, "rendbev").to(device).train()
+            opt = torch.optim.AdamW([p for p in task.parameters() if p.requires_grad], 1e-4)
+
+            def step(task=task, batch=batch, opt=opt):
+                opt.zero_grad()
+                task.training_step(batch, 0).backward()
+                opt.step()
+
+            out[f"volstep/{name}_s"] = timed(step, repeats=3, warmup=1, sync=sync)
+            if device == "cuda":
+                torch.cuda.reset_peak_memory_stats()
+                before = torch.cuda.memory_allocated()
+                step()
+                out[f"volstep/{name}_mib"] = (torch.cuda.max_memory_allocated() - before) / 2**20
+            else:
+                out[f"volstep/{name}_mib"] = peak_rss_rise(step)
+    for m in (32, 64):
+        out[f"volstep/volumetric_{m}_vs_depth"] = (
+            out[f"volstep/volumetric_{m}_s"] / out["volstep/depth_s"]
+        )
+    return out
+
+
 def bench_train_memory(steps: int = 30) -> dict:
     """Peak resident memory (MiB) of ``python src/train.py trainer.max_steps=<steps>`` (the
     default job, quick profile) in its own process, with its evaluation; the peak is
@@ -421,6 +479,7 @@ def main(argv=None) -> None:
     res.update(bench_lifting(a.device, sync))
     res.update(bench_scaling(a.device, sync))
     res.update(bench_training_step(a.device))
+    res.update(bench_volumetric_step(a.device, sync))
     res.update(bench_train_memory())
     res.update(bench_models(a.device))
     out = Path(a.out)
@@ -440,6 +499,8 @@ def main(argv=None) -> None:
         f"| render+loss, 8 vs 1 target frames, per frame | {res['scaling/frames_vs_linear']:.2f}x linear ({res['scaling/frames_slope_s_per_frame'] * 1000:.1f} ms/frame) | <= 1.2 |",
         f"| render+loss, 4x pixels, per pixel | {res['scaling/pixels_vs_linear']:.2f}x linear | <= 1.2 |",
         f"| volumetric, 64 vs 16 samples, per sample | {res['scaling/volumetric_vs_linear']:.2f}x linear ({res['scaling/volumetric_slope_s_per_sample'] * 1000:.1f} ms/sample) | <= 1.2 |",
+        f"| RendBEV step, volumetric (field, m=32) / depth-based | {res['volstep/volumetric_32_vs_depth']:.1f}x ({res['volstep/volumetric_32_s']:.2f} vs {res['volstep/depth_s']:.2f} s; memory {res['volstep/volumetric_32_mib']:.0f} vs {res['volstep/depth_mib']:.0f} MiB) | thesis: about 8x |",
+        f"| RendBEV step, volumetric (field, m=64) / depth-based | {res['volstep/volumetric_64_vs_depth']:.1f}x ({res['volstep/volumetric_64_s']:.2f} s; memory {res['volstep/volumetric_64_mib']:.0f} MiB) | |",
     ]
     if res["machine/busy"]:
         lines.insert(

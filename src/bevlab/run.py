@@ -17,6 +17,7 @@ from rich.table import Table
 
 from bevlab.config import overrides_hash
 from bevlab.data.datamodule import (
+    MODES,
     BEVDataModule,
     NuScenesDataModule,
     SyntheticDataModule,
@@ -29,6 +30,7 @@ from bevlab.data.vssim import viewpoint_name
 from bevlab.geometry import BEVGrid
 from bevlab.lit.callbacks import StepTimer, Visualiser
 from bevlab.lit.checkpointing import AtomicCheckpointIO, SaveOnInterrupt
+from bevlab.lit.density_task import DensityFieldTask
 from bevlab.lit.task import BEVTask
 from bevlab.losses import count_multiclass, count_multilabel
 from bevlab.losses.motion import dynamic_class_mask
@@ -54,6 +56,7 @@ def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> BEVD
         seed=cfg.seed,
         max_val_samples=cfg.data.max_val_samples,
         on_error=cfg.data.get("on_error", "stop"),
+        target_images=mode == "density" or bool(cfg.data.get("target_images", False)),
     )
     if cfg.dataset.kind == "nuscenes":
         if rig is not None:
@@ -105,8 +108,8 @@ def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> BEVD
 def check_job(cfg: DictConfig) -> None:
     """Fail before any work (no dataset generated, no model built) on impossible values,
     naming the config key and what was expected."""
-    if cfg.mode not in ("rendbev", "supervised", "finetune"):
-        raise ValueError(f"mode: expected rendbev, supervised or finetune, got '{cfg.mode}'")
+    if cfg.mode not in MODES:
+        raise ValueError(f"mode: expected one of {MODES}, got '{cfg.mode}'")
     grid = bev_grid(cfg)
     TargetConfig(**OmegaConf.to_container(cfg.ablation.targets, resolve=True))
     check_label_fraction(cfg.ablation.label_fraction)
@@ -128,6 +131,15 @@ def check_job(cfg: DictConfig) -> None:
     if cfg.mode == "rendbev":
         instantiate(cfg.renderer, _partial_=True)(grid=grid, multilabel=cfg.dataset.multilabel)
         motion_setup(cfg)
+    if cfg.mode == "density":
+        if cfg.get("field") is None:
+            raise ValueError("mode=density needs a density field config (+field=bts)")
+        if all(o == 0 for o in cfg.ablation.targets.offsets):
+            raise ValueError(
+                f"mode=density: ablation.offsets {list(cfg.ablation.targets.offsets)} has no "
+                f"frame other than the reference to reconstruct it from"
+            )
+        instantiate(cfg.field.model)
 
 
 def build_task(cfg: DictConfig, mode: str, init_ckpt: str | None = None) -> BEVTask:
@@ -323,11 +335,26 @@ def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict
         check_job(stage_config(cfg, overrides))
     build_datamodule(cfg, "rendbev")  # fails early on an unavailable dataset
     ckpt = cfg.get("pretrained_ckpt")
+    field_ckpt = None  # a density stage's field, for the volumetric renderer of later stages
     metrics: dict = {}
     stage_dirs: dict[str, str] = {}  # written to stages.json: where each stage trained
     for name, overrides in cfg.stages.items():
         stage = stage_config(cfg, overrides)
-        if stage.mode == "rendbev":
+        if field_ckpt is not None:
+            OmegaConf.update(stage, "renderer.density.checkpoint", field_ckpt)
+        if stage.mode == "density":
+            if ckpt:
+                continue  # the pretraining given by path needs no field
+            stage_dir = field_dir(stage)
+            if not (stage_dir / "metrics.json").is_file():
+                stage_dir.mkdir(parents=True, exist_ok=True)
+                OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
+                train_density(stage, stage_dir)
+            field_ckpt = str(stage_dir / "checkpoints" / "last.ckpt")
+            metrics.update(
+                stage_metrics(name, json.loads((stage_dir / "metrics.json").read_text()))
+            )
+        elif stage.mode == "rendbev":
             if ckpt:
                 stage_dirs[name] = str(Path(ckpt).parent.parent)
                 continue  # pretraining given by path
@@ -385,20 +412,26 @@ def pretrain_dir(stage: DictConfig) -> Path:
     return Path(stage.paths.output_dir) / "train" / "pretrain" / f"{stage.dataset.name}-{h}"
 
 
-def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:
-    """Fit (resuming from ``checkpoints/last.ckpt`` if present), evaluate on val, write metrics.json."""
-    t_start = time.time()
-    L.seed_everything(cfg.seed, workers=True)
-    torch.set_num_threads(cfg.trainer.get("threads", torch.get_num_threads()))
-    mode = cfg.mode
-    dm = build_datamodule(cfg, mode)
-    dm.prepare_data()
-    dm.setup("fit")
-    init = cfg.get("init_ckpt")
-    task = build_task(cfg, mode, init_ckpt=init)
-    weights = estimate_class_weights(task, dm, run_dir)
+def field_dir(stage: DictConfig) -> Path:
+    """Stable directory of a density field's training, keyed by everything that changes
+    it, so that every recipe on the same data reuses one field."""
+    keys = {
+        k: OmegaConf.to_container(stage[k], resolve=True) for k in ("dataset", "field", "optim")
+    }
+    keys["seed"] = stage.seed
+    keys["targets"] = OmegaConf.to_container(stage.ablation.targets, resolve=True)
+    keys["steps"] = stage.trainer.max_steps
+    h = overrides_hash(json.dumps(keys, sort_keys=True))
+    return Path(stage.paths.output_dir) / "train" / "field" / f"{stage.dataset.name}-{h}"
+
+
+def make_trainer(
+    cfg: DictConfig, run_dir: Path, timer: StepTimer, callbacks: list | None = None
+) -> L.Trainer:
+    """The Lightning Trainer of a job: checkpoints every ``trainer.ckpt_every`` steps and at
+    each epoch end into ``run_dir/checkpoints`` (and on SIGTERM), the step timer, the
+    visualiser, a progress bar, the configured logger."""
     ckpt_dir = run_dir / "checkpoints"
-    timer = StepTimer()
     callbacks = [
         L.pytorch.callbacks.ModelCheckpoint(
             dirpath=ckpt_dir,
@@ -419,7 +452,7 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
         callbacks.append(L.pytorch.callbacks.RichProgressBar())
     val_every = cfg.trainer.val_every_n_epochs  # 0: evaluate only after fit
     logger = instantiate(cfg.logger, save_dir=str(run_dir)) if cfg.logger.get("_target_") else False
-    trainer = L.Trainer(
+    return L.Trainer(
         accelerator=cfg.trainer.accelerator,
         devices=cfg.trainer.devices,
         num_nodes=cfg.trainer.get("num_nodes", 1),
@@ -438,11 +471,35 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
         enable_model_summary=False,
         plugins=[AtomicCheckpointIO()],
     )
-    last = ckpt_dir / "last.ckpt"
+
+
+def fit(trainer: L.Trainer, task: L.LightningModule, dm: BEVDataModule, run_dir: Path) -> None:
+    """``trainer.fit``, resuming from ``run_dir/checkpoints/last.ckpt`` if present."""
+    last = run_dir / "checkpoints" / "last.ckpt"
     try:
         trainer.fit(task, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
     except SIGTERMException:
         raise SystemExit(143) from None  # checkpoint saved by SaveOnInterrupt
+
+
+def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:
+    """Fit (resuming from ``checkpoints/last.ckpt`` if present), evaluate on val, write metrics.json."""
+    if cfg.mode == "density":
+        return train_density(cfg, run_dir, callbacks)
+    t_start = time.time()
+    L.seed_everything(cfg.seed, workers=True)
+    torch.set_num_threads(cfg.trainer.get("threads", torch.get_num_threads()))
+    mode = cfg.mode
+    dm = build_datamodule(cfg, mode)
+    dm.prepare_data()
+    dm.setup("fit")
+    init = cfg.get("init_ckpt")
+    task = build_task(cfg, mode, init_ckpt=init)
+    weights = estimate_class_weights(task, dm, run_dir)
+    timer = StepTimer()
+    trainer = make_trainer(cfg, run_dir, timer, callbacks)
+    fit(trainer, task, dm, run_dir)
+    last = run_dir / "checkpoints" / "last.ckpt"
     step, epoch = int(trainer.global_step), int(trainer.current_epoch)
     if "spawn" in str(cfg.trainer.get("strategy", "")):
         # a spawned fit trains in child processes: take the result from its checkpoint
@@ -479,6 +536,67 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
         objs,
         f"val IoU ({cfg.dataset.name}, {mode}, step {step})",
     )
+    return metrics
+
+
+def build_density_task(cfg: DictConfig) -> DensityFieldTask:
+    f = cfg.field
+    return DensityFieldTask(
+        instantiate(f.model),
+        samples=f.samples,
+        ssim_weight=f.ssim_weight,
+        smoothness=f.smoothness,
+        lr=cfg.optim.lr,
+        weight_decay=cfg.optim.weight_decay,
+        max_steps=cfg.trainer.max_steps,
+        eval_range=tuple(f.eval_range),
+        ray_stride=f.ray_stride,
+    )
+
+
+def train_density(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:
+    """``mode=density``: self-supervised training of a density field (``field`` block) on
+    the dataset's videos, then its rendered depth against the reference frames' depth of
+    the val split (``val/depth/abs_rel``, ``rmse``, ``delta1``); writes metrics.json."""
+    t_start = time.time()
+    L.seed_everything(cfg.seed, workers=True)
+    torch.set_num_threads(cfg.trainer.get("threads", torch.get_num_threads()))
+    dm = build_datamodule(cfg, "density")
+    dm.prepare_data()
+    dm.setup("fit")
+    task = build_density_task(cfg)
+    timer = StepTimer()
+    trainer = make_trainer(cfg, run_dir, timer, callbacks)
+    fit(trainer, task, dm, run_dir)
+    task.eval()
+    skipped: list[str] = []
+    with torch.no_grad():
+        for batch in dm.val_dataloader():
+            skipped.extend(batch["skipped"])
+            if batch["meta"]:
+                task.update_depth_metrics(task.render_depth(batch["image"], batch["K"]), batch)
+    report_skipped(skipped, "val evaluation")
+    metrics = {
+        **task.depth_metrics(),
+        **timer.summary(task),
+        "step": int(trainer.global_step),
+        "epoch": int(trainer.current_epoch),
+        "wall_time_s": round(time.time() - t_start, 1),
+        **peak_memory(),
+    }
+    write_json(run_dir / "metrics.json", metrics)
+    table = Table(
+        title=f"density field, val depth inside {list(cfg.field.eval_range)} m ({cfg.dataset.name}, step {metrics['step']})"
+    )
+    for k in ("abs_rel", "rmse", "delta1"):
+        table.add_column(k, justify="right")
+    table.add_row(
+        *[
+            f"{metrics.get(f'val/depth/{k}', float('nan')):.3f}"
+            for k in ("abs_rel", "rmse", "delta1")
+        ]
+    )
+    Console().print(table)
     return metrics
 
 

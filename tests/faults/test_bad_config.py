@@ -33,7 +33,7 @@ def _cfg(tmp, *overrides):
             ["dataset.object_classes=[car,hovercraft]"],
             "dataset.object_classes: unknown class 'hovercraft'",
         ),
-        (["mode=teleport"], "mode: expected rendbev, supervised or finetune"),
+        (["mode=teleport"], "mode: expected one of .*rendbev.*density"),
         (["trainer.on_nonfinite=ignore"], "on_nonfinite"),
         (["data.on_error=ignore"], "on_error"),
     ],

@@ -144,13 +144,17 @@ def test_delta_is_against_from_scratch_of_the_same_fraction(tmp_path):
         jobs[Run(f"kitti360_{f}pct")] = _fake_job(
             tmp_path, Run(f"kitti360_{f}pct"), _metrics("val", t, 0.3 + 0.05 * k)
         )
+        bts = Run(f"kitti360_{f}pct_bts")
+        jobs[bts] = _fake_job(tmp_path, bts, _metrics("val", t, 0.25 + 0.1 * k))
+    (jobs[Run("kitti360_50pct_bts")].run_dir / "metrics.json").unlink()  # not finished
     rows = values.table_values(t, jobs, {})
     ours = {(r.group, r.method): r for r in rows if r.source == "bevlab"}
     assert ours[("1", "RendBEV (M3D v2)")].extra == pytest.approx(10.0)
     assert ours[("10", "RendBEV (M3D v2)")].extra == pytest.approx(5.0)
     assert ours[("50", "RendBEV (M3D v2)")].extra == pytest.approx(0.0)
     assert ours[("1", "from scratch")].extra is None
-    assert ours[("1", "RendBEV (BtS)")].values == [None] * 8  # not built: no numbers
+    assert ours[("1", "RendBEV (BtS)")].extra == pytest.approx(5.0)
+    assert ours[("50", "RendBEV (BtS)")].values == [None] * 8  # unfinished: no numbers
     thesis = {(r.group, r.method): r for r in rows if r.source == "thesis"}
     assert (
         thesis[("1", "RendBEV (M3D v2)")].mean == 33.7

@@ -22,6 +22,10 @@ from bevlab.data.vssim import VSSimSequences
 from bevlab.world.generate import cache_root, generate
 from bevlab.world.spec import DatasetSpec
 
+# training modes: RendBEV (no BEV labels), a density field's self-supervision (no BEV labels),
+# BEV-supervised from scratch, fine-tuning a checkpoint on BEV labels
+MODES = ("rendbev", "density", "supervised", "finetune")
+
 
 def collate(samples: list[dict]) -> dict:
     """Stack tensors; ``meta`` becomes a list of dicts; skipped samples (bad files, with
@@ -43,9 +47,12 @@ def report_skipped(messages: list[str], where: str) -> None:
 
 class BEVDataModule(L.LightningDataModule, abc.ABC):
     """What every dataset shares: modes (rendbev: images + target frames, no BEV labels;
-    supervised / finetune: the labelled fraction with BEV labels), the label-fraction
-    rule, val/test with BEV labels (and the reference frame's depth and PV labels for the
-    rendering baselines), loaders. Subclasses build a split with ``make_split``."""
+    density: the same, for a density field, whose val/test carry the reference frame's
+    true depth (``depth_source=gt``) to be evaluated against; supervised / finetune: the
+    labelled fraction with BEV labels), the label-fraction rule, val/test with BEV labels
+    (and the reference frame's depth and PV labels for the rendering baselines), loaders;
+    with ``target_images``, every sample with targets also has ``tgt_image``. Subclasses
+    build a split with ``make_split``."""
 
     frames_per_sequence: int | None = None  # for the label-fraction rule (None: all)
 
@@ -60,13 +67,15 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
         seed: int = 0,
         max_val_samples: int | None = None,
         on_error: str = "stop",
+        target_images: bool = False,
     ):
         super().__init__()
-        if mode not in ("rendbev", "supervised", "finetune"):
-            raise ValueError(f"mode: expected rendbev, supervised or finetune, got '{mode}'")
+        if mode not in MODES:
+            raise ValueError(f"mode: expected one of {MODES}, got '{mode}'")
         if batch_size < 1:
             raise ValueError(f"data.batch_size: expected >= 1, got {batch_size}")
-        self.mode = mode
+        self.mode, self.target_images = mode, target_images
+        self.label_free = mode in ("rendbev", "density")  # training sees no BEV label
         self.targets = TargetConfig(**(targets or {}))
         check_label_fraction(label_fraction)
         self.fraction, self.fraction_rule = label_fraction, fraction_rule
@@ -84,7 +93,7 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
         """``fit`` (or None) builds the training set; every stage builds val and test."""
         if stage in (None, "fit"):
             self.train_set = self.make_split("train", self.targets, train=True)
-            if self.mode != "rendbev":
+            if not self.label_free:
                 refs = label_fraction(
                     self.train_set.index,
                     self.fraction,
@@ -97,7 +106,8 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
         self.test_set = self._eval_set("test") if self.has_split("test") else self.val_set
 
     def _eval_set(self, split: str):
-        ds = self.make_split(split, TargetConfig(offsets=(0,)), train=False)
+        depth = "gt" if self.mode == "density" else "pred"
+        ds = self.make_split(split, TargetConfig(offsets=(0,), depth_source=depth), train=False)
         if self.max_val_samples and len(ds) > self.max_val_samples:
             step = len(ds) / self.max_val_samples
             ds = ds.select([ds.index[int(i * step)] for i in range(self.max_val_samples)])
@@ -148,16 +158,17 @@ class SyntheticDataModule(BEVDataModule):
         return split in self.spec.splits
 
     def make_split(self, split: str, targets: TargetConfig, train: bool) -> SyntheticSequences:
-        rendbev = train and self.mode == "rendbev"
+        label_free = train and self.label_free
         return SyntheticSequences(
             self.root,
             split,
             targets,
-            load_bev=not rendbev,
-            with_targets=rendbev or not train,
+            load_bev=not label_free,
+            with_targets=label_free or not train,
             seed=self.seed,
             on_error=self.on_error,
-            load_occupancy=rendbev and self.spec.occupancy,
+            load_occupancy=label_free and self.spec.occupancy,
+            target_images=self.target_images,
         )
 
 
@@ -192,7 +203,7 @@ class NuScenesDataModule(BEVDataModule):
     def make_split(self, split: str, targets: TargetConfig, train: bool) -> NuScenesSequences:
         if not hasattr(self, "nusc"):
             self.prepare_data()
-        rendbev = train and self.mode == "rendbev"
+        label_free = train and self.label_free
         rendering_inputs = (self.root / "bevlab" / "depth" / self.depth_source).is_dir()
         return NuScenesSequences(
             self.nusc,
@@ -200,12 +211,13 @@ class NuScenesDataModule(BEVDataModule):
             self.labels_root,
             size=self.size,
             targets=targets,
-            load_bev=not rendbev,
-            with_targets=rendbev or (not train and rendering_inputs),
+            load_bev=not label_free,
+            with_targets=label_free or (not train and rendering_inputs),
             depth_source=self.depth_source,
             pv_source=self.pv_source,
             seed=self.seed,
             on_error=self.on_error,
+            target_images=self.target_images,
         )
 
 
@@ -227,7 +239,7 @@ class VSSimDataModule(BEVDataModule):
         self.class_names, self.grid = list(class_names), grid
 
     def make_split(self, split: str, targets: TargetConfig, train: bool) -> VSSimSequences:
-        rendbev = train and self.mode == "rendbev"
+        label_free = train and self.label_free
         return VSSimSequences(
             self.root,
             split,
@@ -235,9 +247,10 @@ class VSSimDataModule(BEVDataModule):
             self.class_names,
             self.grid,
             targets,
-            load_bev=not rendbev,
-            with_targets=rendbev or not train,
+            load_bev=not label_free,
+            with_targets=label_free or not train,
             tags=self.tags,
             seed=self.seed,
             on_error=self.on_error,
+            target_images=self.target_images,
         )

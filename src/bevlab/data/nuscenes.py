@@ -165,6 +165,7 @@ class NuScenesSequences(Dataset):
     seed: int = 0
     on_error: str = "stop"
     scenes: list[str] | None = None
+    target_images: bool = False  # tgt_image (S, 3, H, W) with the targets
 
     def __post_init__(self) -> None:
         wanted = self.scenes if self.scenes is not None else pon_scenes(self.split)
@@ -254,7 +255,10 @@ class NuScenesSequences(Dataset):
 
             g = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
             times = torch.tensor([fr.time for fr in frames], dtype=torch.float64)
-            out.update(target_frames(self.targets, T_world, t, tgt, K, depth_of, pv_of, g, times))
+            image_of = (lambda k: self._image(frames[k])) if self.target_images else None
+            out.update(
+                target_frames(self.targets, T_world, t, tgt, K, depth_of, pv_of, g, times, image_of)
+            )
         if self.load_bev:
             path = self.labels_root / f"{f.token}.png"
             labels, valid = decode_multilabel(read_png(path), len(PON_CLASSES), path)

@@ -6,7 +6,7 @@ One sample = one reference frame t of a sequence and its target frames t + offse
     tgt_depth (S, H, W) metres (0 = none), tgt_K (S, 3, 3), T_ref_tgt (S, 4, 4),
     tgt_semantics (S, C, H, W) bool (multilabel) or (S, H, W) long BEV ids (255 ignore),
     tgt_valid (S, H, W) bool, tgt_is_ref (S,) bool (the target is frame t), tgt_dt (S,)
-    seconds from t, occupancy (Z, Hb, Wb) bool when ``load_occupancy``, and,
+    seconds from t, tgt_image (S, 3, H, W) when ``target_images``, occupancy (Z, Hb, Wb) bool when ``load_occupancy``, and,
     only when ``load_bev``, bev_target
     ((C, Hb, Wb) bool or (Hb, Wb) long) and bev_valid (Hb, Wb); meta: sample ids.
 PV targets are mapped to BEV classes by the label scheme's ``pv_to_bev``.
@@ -79,6 +79,7 @@ def target_frames(
     pv_of: Callable[[int], tuple[torch.Tensor, torch.Tensor]],
     g: torch.Generator,
     times: torch.Tensor,
+    image_of: Callable[[int], torch.Tensor] | None = None,
 ) -> dict[str, torch.Tensor]:
     """The rendering-supervision keys of a sample with reference frame ``t`` and target
     frames ``tgt`` (indices into ``T_world`` (n, 4, 4), the true camera-to-world poses):
@@ -87,7 +88,8 @@ def target_frames(
     T_ref_tgt with the configured per-target noise (the reference frame keeps its pose),
     ``tgt_is_ref`` (S,) bool: which target frames are the reference frame itself, and
     ``tgt_dt`` (S,) seconds from the reference frame to each target (``times`` (n,): each
-    frame's time in seconds)."""
+    frame's time in seconds), and with ``image_of(k)`` ((3, H, W) in [0, 1]) the target
+    images ``tgt_image`` (S, 3, H, W) (a learned density field reads them)."""
     depths, sems, valids = [], [], []
     for k in tgt:
         d = depth_of(k)
@@ -103,7 +105,7 @@ def target_frames(
         noisy = perturb_pose(T_ref_tgt, targets.pose_trans_sigma, targets.pose_rot_sigma, g)
         is_ref = torch.tensor([k == t for k in tgt])
         T_ref_tgt = torch.where(is_ref[:, None, None], T_ref_tgt, noisy)
-    return {
+    out = {
         "tgt_depth": torch.stack(depths),
         "tgt_K": K.expand(len(tgt), 3, 3).clone(),
         "T_ref_tgt": T_ref_tgt,
@@ -112,6 +114,9 @@ def target_frames(
         "tgt_is_ref": torch.tensor([k == t for k in tgt]),
         "tgt_dt": (times[tgt] - times[t]).float(),
     }
+    if image_of is not None:
+        out["tgt_image"] = torch.stack([image_of(k) for k in tgt])
+    return out
 
 
 @dataclass
@@ -126,6 +131,7 @@ class SyntheticSequences(Dataset):
     seed: int = 0
     on_error: str = "stop"  # stop | skip: a bad sample becomes {"skipped": message}
     load_occupancy: bool = False  # the reference frame's world occupancy (Z, Hb, Wb)
+    target_images: bool = False  # tgt_image (S, 3, H, W) with the targets
 
     def __post_init__(self) -> None:
         if self.on_error not in ("stop", "skip"):
@@ -169,6 +175,13 @@ class SyntheticSequences(Dataset):
     def _path(self, seq_id: str, folder: str, k: int) -> Path:
         return self.root / self.split / seq_id / folder / f"{k:06d}.png"
 
+    def _rgb(self, seq_id: str, k: int) -> torch.Tensor:
+        """Frame k's image (3, H, W) in [0, 1]."""
+        return (
+            torch.from_numpy(read_png(self._path(seq_id, "rgb", k))).permute(2, 0, 1).float()
+            / 255.0
+        )
+
     def _pv_targets(self, ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         ids = ids.long()
         valid = self._pv_ok[ids]
@@ -184,10 +197,7 @@ class SyntheticSequences(Dataset):
         meta = self.meta[seq_id]
         K = torch.tensor(meta["K"])
         T_world = torch.tensor([f["T_world_cam"] for f in meta["frames"]])
-        rgb = (
-            torch.from_numpy(read_png(self._path(seq_id, "rgb", t))).permute(2, 0, 1).float()
-            / 255.0
-        )
+        rgb = self._rgb(seq_id, t)
         H, W = rgb.shape[1:]
         if meta["rig"]["width"] != W or meta["rig"]["height"] != H:
             raise ValueError(
@@ -226,6 +236,7 @@ class SyntheticSequences(Dataset):
                     ),
                     torch.Generator().manual_seed(self.seed * 1_000_003 + i),
                     torch.tensor([f["time"] for f in meta["frames"]], dtype=torch.float64),
+                    (lambda k: self._rgb(seq_id, k)) if self.target_images else None,
                 )
             )
         if self.load_occupancy:

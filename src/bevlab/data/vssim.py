@@ -115,6 +115,7 @@ class VSSimSequences(Dataset):
     tags: str = "new"
     seed: int = 0
     on_error: str = "stop"
+    target_images: bool = False  # tgt_image (S, 3, H, W) with the targets
 
     def __post_init__(self) -> None:
         self.root = Path(self.root)
@@ -197,21 +198,26 @@ class VSSimSequences(Dataset):
     def _file(self, seq: str, view: str, kind: str, k: int) -> Path:
         return self.root / seq / view / kind / f"{k:06d}.png"
 
+    def _rgb(self, seq: str, view: str, k: int) -> torch.Tensor:
+        """Frame k's image (3, H, W) in [0, 1] (an alpha channel is dropped)."""
+        rgb = read_png(self._file(seq, view, "rgb", k))[..., :3]
+        return torch.from_numpy(rgb.copy()).permute(2, 0, 1).float() / 255.0
+
     def _load(self, i: int) -> dict:
         key, t = self.index[i]
         view, seq = key.split(":", 1)
         cam = self.cams[view]
         K = intrinsics(cam, f"{self.root / 'viewpoints.json'}: '{view}'")
         T_bev_cam = carla.camera_pose(cam).float()
-        rgb = torch.from_numpy(read_png(self._file(seq, view, "rgb", t))[..., :3].copy())
-        H, W = rgb.shape[:2]
+        rgb = self._rgb(seq, view, t)
+        H, W = rgb.shape[1:]
         if (W, H) != (cam["width"], cam["height"]):
             raise ValueError(
                 f"{self._file(seq, view, 'rgb', t)}: image is {W}x{H} but viewpoints.json says "
                 f"{cam['width']}x{cam['height']} for '{view}'"
             )
         out = {
-            "image": rgb.permute(2, 0, 1).float() / 255.0,
+            "image": rgb,
             "K": K,
             "T_bev_cam": T_bev_cam,
             "meta": {"seq_id": seq, "frame": t, "viewpoint": view},
@@ -233,7 +239,10 @@ class VSSimSequences(Dataset):
 
             g = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
             times = self.times[seq]
-            out.update(target_frames(self.targets, T_world, t, tgt, K, depth_of, pv_of, g, times))
+            image_of = (lambda k: self._rgb(seq, view, k)) if self.target_images else None
+            out.update(
+                target_frames(self.targets, T_world, t, tgt, K, depth_of, pv_of, g, times, image_of)
+            )
         if self.load_bev:
             path = self._file(seq, view, "bev", t)
             raw = torch.from_numpy(read_png(path).copy()).long()

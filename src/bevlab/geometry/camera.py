@@ -111,6 +111,14 @@ def project(
     return project_points(safe, K), z
 
 
+def normalise_pixels(pixels: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """``grid_sample`` coordinates (..., 2) in [-1, 1] of pixels (u, v) (..., 2) of an image
+    (height, width) with ``align_corners=False``: u_n = (2u + 1) / W - 1 (pixel centres at
+    integer coordinates, so the image's outer edges map to -1 and 1)."""
+    u, v = pixels[..., 0], pixels[..., 1]
+    return torch.stack([(2 * u + 1) / width - 1, (2 * v + 1) / height - 1], -1)
+
+
 def in_image(pixels: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """Boolean (...,): pixel (u, v) lies inside the image [-0.5, W-0.5) x [-0.5, H-0.5)."""
     u, v = pixels[..., 0], pixels[..., 1]

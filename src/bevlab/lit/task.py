@@ -8,7 +8,6 @@ weighted terms; validation accumulates masked IoU over the whole split.
 
 from __future__ import annotations
 
-import math
 import random
 import time
 
@@ -17,6 +16,7 @@ import torch
 from torch import nn
 
 from bevlab.data.datamodule import report_skipped
+from bevlab.lit.schedule import adamw_one_cycle
 from bevlab.losses.motion import flow_smoothness, mask_dynamic
 from bevlab.metrics import MaskedIoU
 
@@ -117,7 +117,8 @@ class BEVTask(L.LightningModule):
                 raise RuntimeError(
                     "mode=rendbev received a batch with BEV labels: no BEV label may reach training"
                 )
-            extra = {"occupancy": batch["occupancy"]} if "occupancy" in batch else {}
+            # inputs only some renderers read: the world's occupancy, the target images
+            extra = {k: batch[k] for k in ("occupancy", "tgt_image") if k in batch}
             if flow is not None:
                 extra.update(flow=flow, tgt_dt=batch["tgt_dt"])
             pred, valid = self.renderer(
@@ -128,8 +129,9 @@ class BEVTask(L.LightningModule):
                 batch["T_bev_cam"],
                 **extra,
             )
-            valid = valid & batch["tgt_valid"]
-            target = batch["tgt_semantics"]
+            s = getattr(self.renderer, "ray_stride", 1)  # rendered at every s-th pixel
+            valid = valid & batch["tgt_valid"][..., ::s, ::s]
+            target = batch["tgt_semantics"][..., ::s, ::s]
             pred = pred.flatten(0, 1)
             target = target.flatten(0, 1)
             valid = valid.flatten(0, 1)
@@ -192,18 +194,4 @@ class BEVTask(L.LightningModule):
         self.val_iou.reset()
 
     def configure_optimizers(self):
-        """AdamW with a one-cycle schedule (10 % linear warm-up, cosine decay to 0 at max_steps).
-
-        A LambdaLR keeps no step count of its own in its state, so a run resumed with a
-        longer ``max_steps`` continues on the longer schedule."""
-        opt = torch.optim.AdamW(self.parameters(), lr=self.lr, weight_decay=self.weight_decay)
-        total = max(2, self.max_steps)
-        warm = max(1, int(0.1 * total))
-
-        def one_cycle(step: int) -> float:
-            if step < warm:
-                return 0.04 + 0.96 * step / warm
-            return 0.5 * (1 + math.cos(math.pi * min(1.0, (step - warm) / max(1, total - warm))))
-
-        sched = torch.optim.lr_scheduler.LambdaLR(opt, one_cycle)
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+        return adamw_one_cycle(self.parameters(), self.lr, self.weight_decay, self.max_steps)

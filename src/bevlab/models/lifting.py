@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from bevlab.geometry import BEVGrid
+from bevlab.geometry import BEVGrid, normalise_pixels
 from bevlab.geometry.rig import R_LEVEL
 
 FRAMES = ("gravity", "camera")
@@ -60,7 +60,7 @@ def project_points(
     z = cam[..., 2]
     uv = cam[..., :2] / z.clamp(min=1e-3)[..., None] @ K[:, :2, :2].transpose(1, 2)
     uv = uv + K[:, None, :2, 2]
-    norm = torch.stack([(2 * uv[..., 0] + 1) / W - 1, (2 * uv[..., 1] + 1) / H - 1], -1)
+    norm = normalise_pixels(uv, H, W)
     return torch.where((z > 0.1)[..., None], norm, torch.full_like(norm, -2.0)), z
 
 

@@ -4,9 +4,35 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.utils.checkpoint import checkpoint
 
 from bevlab.geometry import BEVGrid, pixel_grid, unproject_depth
 from bevlab.render.sampling import sample_bev
+
+
+def disparity_samples(
+    shape: tuple[int, ...], m: int, near: float, far: float, jitter: bool, device=None, dtype=None
+) -> torch.Tensor:
+    """z-depths (*shape, m) in metres, uniform in disparity between ``near`` and ``far``
+    (bin centres; with ``jitter``, uniform within each bin), increasing along the last dim."""
+    t = (torch.arange(m, device=device, dtype=dtype) + 0.5) / m
+    if jitter:
+        t = t + (torch.rand(*shape, m, device=device, dtype=dtype) - 0.5) / m
+    else:
+        t = t.expand(*shape, m)
+    return 1 / (1 / near + t * (1 / far - 1 / near))
+
+
+def composite_weights(sigma: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+    """Rendering weights w_i = T_i (1 - exp(-sigma_i delta_i)) (thesis Eq. 3.11-3.12) of
+    densities ``sigma`` (..., m) per metre at increasing z-depths ``z`` (..., m); the last
+    sample's interval is unbounded, so any positive density there closes the ray."""
+    delta = torch.cat([z[..., 1:] - z[..., :-1], torch.full_like(z[..., :1], 1e10)], -1)
+    alpha = 1 - torch.exp(-sigma * delta)
+    trans = torch.cumprod(
+        torch.cat([torch.ones_like(alpha[..., :1]), 1 - alpha[..., :-1] + 1e-10], -1), -1
+    )
+    return alpha * trans
 
 
 class StepDensity(nn.Module):
@@ -63,11 +89,18 @@ class VolumetricRenderer(nn.Module):
     """Alpha-composite BEV semantics sampled at m points per target ray.
 
     Samples are uniform in disparity between ``near`` and ``far`` (z-depth, metres), with
-    jitter in training. ``density(z, depth=, pts=, pts_bev=, occupancy=, grid=)`` returns
-    (B, S, N, m) densities per metre (``pts``: target camera frame, ``pts_bev``: reference
-    BEV frame); a source takes what it needs.
-    Rays are processed in chunks of ``chunk`` pixels so that memory grows with points,
-    not with points x samples x classes at once.
+    jitter in training. ``density(z, depth=, pts=, pts_bev=, occupancy=, grid=, context=,
+    rays=)`` returns (B, S, n, m) densities per metre for the n rays ``rays = (lo, hi)``
+    (flat pixel indices) of each target (``pts``: target camera frame, ``pts_bev``:
+    reference BEV frame); a source takes what it needs. A source with a ``prepare(
+    tgt_image, pixels, (H, W))`` method (a learned field) gets its ``context`` from it
+    once per call. With ``ray_stride`` s > 1 only every s-th pixel of every s-th row is
+    rendered: outputs are (H', W') = (ceil(H / s), ceil(W / s)), and the caller compares
+    them with ``targets[..., ::s, ::s]``. Densities never depend on the BEV, so they are
+    computed without autograd; rays are processed in chunks of about ``chunk`` rays (over
+    all B x S targets), and in training each chunk's sampling is recomputed in backward
+    (activation checkpointing), so memory grows with one chunk's rays x samples x classes
+    (or x the field's width), not with all of them.
     """
 
     def __init__(
@@ -80,25 +113,19 @@ class VolumetricRenderer(nn.Module):
         jitter: bool = True,
         output: str = "logits",
         multilabel: bool = True,
-        chunk: int = 8192,
+        chunk: int = 65536,
+        ray_stride: int = 1,
     ):
         super().__init__()
+        if ray_stride < 1:
+            raise ValueError(f"renderer.ray_stride: expected >= 1, got {ray_stride}")
+        self.ray_stride = ray_stride
         if not far > near > 0:
             raise ValueError(f"renderer: expected far > near > 0, got near={near}, far={far}")
         if samples < 1:
             raise ValueError(f"renderer.samples: expected >= 1, got {samples}")
         self.grid, self.density, self.m, self.near, self.far = grid, density, samples, near, far
         self.jitter, self.output, self.multilabel, self.chunk = jitter, output, multilabel, chunk
-
-    def sample_depths(self, shape: tuple[int, ...], device, dtype) -> torch.Tensor:
-        """z-depths (*shape, m) uniform in disparity, jittered within bins when training."""
-        t = (torch.arange(self.m, device=device, dtype=dtype) + 0.5) / self.m
-        if self.jitter and self.training:
-            t = t + (torch.rand(*shape, self.m, device=device, dtype=dtype) - 0.5) / self.m
-        else:
-            t = t.expand(*shape, self.m)
-        disp = 1 / self.near + t * (1 / self.far - 1 / self.near)
-        return 1 / disp
 
     def forward(
         self,
@@ -108,44 +135,68 @@ class VolumetricRenderer(nn.Module):
         T_ref_tgt: torch.Tensor,
         T_bev_cam: torch.Tensor,
         occupancy: torch.Tensor | None = None,
+        tgt_image: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Same signature and outputs as ``DepthRenderer.forward`` (plus the reference
-        frame's ``occupancy`` for a density source that reads it); valid where the ray has
-        a finite geometry (depth > 0) and accumulates weight inside the BEV extent."""
+        frame's ``occupancy`` and the target images (B, S, 3, H', W') for density sources
+        that read them); valid where the ray has a finite geometry (depth > 0) and
+        accumulates weight inside the BEV extent."""
+        s = self.ray_stride
+        size = tuple(tgt_depth.shape[-2:])
+        tgt_depth = tgt_depth[..., ::s, ::s]
         B, S, H, W = tgt_depth.shape
         C = bev.shape[1]
         if self.output == "probs":
             bev = bev.sigmoid() if self.multilabel else bev.softmax(1)
         N = H * W
-        px = pixel_grid(H, W, device=bev.device, dtype=bev.dtype).reshape(1, 1, -1, 2)
+        px = pixel_grid(*size, device=bev.device, dtype=bev.dtype)[::s, ::s].reshape(1, 1, -1, 2)
         depth = tgt_depth.reshape(B, S, N)
         T = T_bev_cam[:, None] @ T_ref_tgt
+        prepare = getattr(self.density, "prepare", None)
+        context = prepare(tgt_image, px[0, 0], size) if prepare is not None else None
         outs, valids = [], []
-        for lo in range(0, N, self.chunk):
-            hi = min(N, lo + self.chunk)
+        step = max(1, self.chunk // (B * S))  # pixels per chunk
+        for lo in range(0, N, step):
+            hi = min(N, lo + step)
             n = hi - lo
-            z = self.sample_depths((B, S, n), bev.device, bev.dtype)  # (B, S, n, m)
-            p = px[:, :, lo:hi, None].expand(B, S, n, self.m, 2)
-            pts = unproject_depth(p, z, tgt_K[:, :, None, None])  # (B, S, n, m, 3)
-            pb = pts @ T[:, :, None, :3, :3].transpose(-1, -2) + T[:, :, None, None, :3, 3]
-            sigma = self.density(
-                z,
-                depth=depth[:, :, lo:hi],
-                pts=pts,
-                pts_bev=pb,
-                occupancy=occupancy,
-                grid=self.grid,
-            )
-            delta = torch.cat([z[..., 1:] - z[..., :-1], torch.full_like(z[..., :1], 1e10)], -1)
-            alpha = 1 - torch.exp(-sigma * delta)
-            trans = torch.cumprod(
-                torch.cat([torch.ones_like(alpha[..., :1]), 1 - alpha[..., :-1] + 1e-10], -1), -1
-            )
-            w = alpha * trans  # (B, S, n, m)
-            vals, inside = sample_bev(bev, pb.reshape(B, -1, 3), self.grid)
-            vals = vals.reshape(B, C, S, n, self.m)
-            w_in = w * inside.reshape(B, S, n, self.m)
-            outs.append((vals * w_in[:, None]).sum(-1))  # (B, C, S, n)
+            with torch.no_grad():
+                z = disparity_samples(
+                    (B, S, n),
+                    self.m,
+                    self.near,
+                    self.far,
+                    self.jitter and self.training,
+                    bev.device,
+                    bev.dtype,
+                )  # (B, S, n, m)
+                p = px[:, :, lo:hi, None].expand(B, S, n, self.m, 2)
+                pts = unproject_depth(p, z, tgt_K[:, :, None, None])  # (B, S, n, m, 3)
+                pb = pts @ T[:, :, None, :3, :3].transpose(-1, -2) + T[:, :, None, None, :3, 3]
+                sigma = self.density(
+                    z,
+                    depth=depth[:, :, lo:hi],
+                    pts=pts,
+                    pts_bev=pb,
+                    occupancy=occupancy,
+                    grid=self.grid,
+                    context=context,
+                    rays=(lo, hi),
+                )
+                w = composite_weights(sigma, z)  # (B, S, n, m)
+                inside = self.grid.contains(pb[..., :2]) & torch.isfinite(pb).all(-1)
+                w_in = w * inside
+            if torch.is_grad_enabled() and bev.requires_grad:
+                out = checkpoint(self._composite, bev, pb, w_in, use_reentrant=False)
+            else:
+                out = self._composite(bev, pb, w_in)
+            outs.append(out)  # (B, C, S, n)
             valids.append((w_in.sum(-1) > 0.5) & (depth[:, :, lo:hi] > 0))
         out = torch.cat(outs, -1).reshape(B, C, S, H, W).transpose(1, 2)
         return out, torch.cat(valids, -1).reshape(B, S, H, W)
+
+    def _composite(self, bev: torch.Tensor, pb: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+        """sum_i w_i s(x_i): BEV (B, C, Hb, Wb) sampled at points pb (B, S, n, m, 3) with
+        weights w (B, S, n, m) (zero outside the grid) -> (B, C, S, n)."""
+        B, S, n, m = w.shape
+        vals, _ = sample_bev(bev, pb.reshape(B, -1, 3), self.grid)
+        return torch.einsum("bcsnm,bsnm->bcsn", vals.reshape(B, -1, S, n, m), w)

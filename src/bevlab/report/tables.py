@@ -133,7 +133,7 @@ HELD_OUT = (
 
 NU_RENDBEV = Row("RendBEV (M3D v2)", Run("nuscenes_5pct"), "pretrain/val")
 KI_RENDBEV = Row("RendBEV (M3D v2)", Run("kitti360_1pct"), "pretrain/val")
-NO_BTS = "volumetric rendering with a learned density field is not built yet (its own issue)"
+BTS_NOTE = "density field (bevlab.render.density) trained on the same videos, volumetric rendering"
 
 
 def _fractions(
@@ -143,7 +143,7 @@ def _fractions(
     for f in fractions:
         rows.append(Row(scratch_label, Run(f"{dataset}_{f}pct_scratch"), group=f))
         if bts:
-            rows.append(Row("RendBEV (BtS)", group=f, note=NO_BTS))
+            rows.append(Row("RendBEV (BtS)", Run(f"{dataset}_{f}pct_bts"), group=f))
         rows.append(Row(ours, Run(f"{dataset}_{f}pct"), group=f))
     return tuple(rows)
 
@@ -172,7 +172,7 @@ TABLES: tuple[Table, ...] = (
         (
             Row("IPM", Run("kitti360_1pct"), "pretrain/baseline/IPM"),
             Row("Depth Unproj.", Run("kitti360_1pct"), "pretrain/baseline/depth_unprojection"),
-            Row("RendBEV (BtS)", note=NO_BTS),
+            Row("RendBEV (BtS)", Run("kitti360_1pct_bts"), "pretrain/val", note=BTS_NOTE),
             KI_RENDBEV,
         ),
         mean="mIoU",
@@ -204,7 +204,7 @@ TABLES: tuple[Table, ...] = (
             for f in KITTI360_FRACTIONS
             for r in (
                 *_published(("LetsMap [61]", "SkyEye [25]"), f),
-                Row("RendBEV (BtS)", group=f, note=NO_BTS),
+                Row("RendBEV (BtS)", Run(f"kitti360_{f}pct_bts"), group=f),
                 Row("RendBEV (M3D v2)", Run(f"kitti360_{f}pct"), group=f),
             )
         ),
@@ -389,7 +389,7 @@ COMPUTE = Table(
     "",
     (),
     (
-        Row("KITTI-360 (BtS)", note=NO_BTS),
+        Row("KITTI-360 (BtS)", Run("kitti360_1pct_bts"), "pretrain", dataset="kitti360"),
         Row("KITTI-360 (M3D v2)", Run("kitti360_1pct"), "pretrain", dataset="kitti360"),
         Row("nuScenes (M3D v2)", Run("nuscenes_5pct"), "pretrain", dataset="nuscenes"),
     ),

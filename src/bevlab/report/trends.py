@@ -155,13 +155,19 @@ def motion_recovered(res: Results, src: str) -> tuple[bool, str]:
     )
     lost = static[1] - plain[1]
     name, best = max((("masking", masked), ("flow", flow)), key=lambda x: x[1][1])
-    recovered = (best[1] - plain[1]) / lost if lost > 0 else float("nan")
-    ok = lost > 0 and recovered >= 0.5 and best[0] >= plain[0] - 0.5
-    return ok, (
+    ious = (
         f"object IoU static {static[1]:.1f}, plain {plain[1]:.1f}, masking {masked[1]:.1f}, "
-        f"flow {flow[1]:.1f}; the better ({name}) recovers {100 * recovered:.0f} % of the "
-        f"loss; layout {static[0]:.1f} / {plain[0]:.1f} / {masked[0]:.1f} / {flow[0]:.1f}"
+        f"flow {flow[1]:.1f}"
     )
+    layout = f"layout {static[0]:.1f} / {plain[0]:.1f} / {masked[0]:.1f} / {flow[0]:.1f}"
+    if lost <= 0:
+        return False, (
+            f"{ious}: plain RendBEV loses no object IoU to motion here, so there is nothing "
+            f"to recover (not measurable at this training length); {layout}"
+        )
+    recovered = (best[1] - plain[1]) / lost
+    ok = recovered >= 0.5 and best[0] >= plain[0] - 0.5
+    return ok, f"{ious}; the better ({name}) recovers {100 * recovered:.0f} % of the loss; {layout}"
 
 
 def random_rigs_robust(res: Results, src: str) -> tuple[bool, str]:
