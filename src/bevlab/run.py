@@ -430,7 +430,7 @@ def make_trainer(
 ) -> L.Trainer:
     """The Lightning Trainer of a job: checkpoints every ``trainer.ckpt_every`` steps and at
     each epoch end into ``run_dir/checkpoints`` (and on SIGTERM), the step timer, the
-    visualiser, a progress bar, the configured logger."""
+    visualiser (BEV jobs), a progress bar, the configured logger."""
     ckpt_dir = run_dir / "checkpoints"
     callbacks = [
         L.pytorch.callbacks.ModelCheckpoint(
@@ -445,9 +445,10 @@ def make_trainer(
         ),
         SaveOnInterrupt(ckpt_dir / "last.ckpt"),
         timer,
-        Visualiser(str(run_dir), cfg.trainer.get("vis_every", 0)),
         *(callbacks or []),
     ]
+    if cfg.mode != "density":  # the visualiser draws BEV predictions
+        callbacks.append(Visualiser(str(run_dir), cfg.trainer.get("vis_every", 0)))
     if cfg.trainer.progress_bar:
         callbacks.append(L.pytorch.callbacks.RichProgressBar())
     val_every = cfg.trainer.val_every_n_epochs  # 0: evaluate only after fit

@@ -164,6 +164,24 @@ def test_two_stage_recipe_reuses_pretraining(shared):
     ).stat().st_mtime_ns == stamp  # the 10 % recipe reused the pretraining
 
 
+def test_bts_recipe_trains_a_field_and_renders_through_it(shared):
+    """field -> RendBEV pretraining (volumetric, through that field) -> fine-tuning; the
+    field's depth is evaluated, and a second recipe on the same data reuses the field."""
+    run = shared / "bts"
+    run.mkdir()
+    m = train(_cfg(run, ["+experiment=kitti360_1pct_bts", "dataset=synthetic_kitti360"]), run)
+    assert 0 < m["field/val/depth/abs_rel"] and "pretrain/val/mIoU" in m and m["step"] == 4
+    stages = json.loads((run / "stages.json").read_text())
+    field_ckpt = str(Path(stages["field"]) / "checkpoints" / "last.ckpt")
+    pre_cfg = (Path(stages["pretrain"]) / "config.yaml").read_text()
+    assert f"checkpoint: {field_ckpt}" in pre_cfg and "volumetric" in pre_cfg.lower()
+    stamp = (Path(stages["field"]) / "metrics.json").stat().st_mtime_ns
+    run2 = shared / "bts2"
+    run2.mkdir()
+    train(_cfg(run, ["+experiment=kitti360_10pct_bts", "dataset=synthetic_kitti360"]), run2)
+    assert (Path(stages["field"]) / "metrics.json").stat().st_mtime_ns == stamp
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", EXPERIMENTS)
 def test_every_experiment_runs_on_smoke(shared, name):

@@ -166,6 +166,7 @@ def test_upsampling_strided_values_is_exact_at_the_strided_pixels():
     torch.testing.assert_close(up[..., 2, 0], (x[..., 0, 0] + x[..., 1, 0]) / 2)
 
 
+@pytest.mark.slow  # about 25 s
 def test_field_depth_and_photometric_loss_fall_when_overfitting_a_sequence(shared_smoke_batch):
     """The field learns geometry from view synthesis alone: on one batch of the synthetic
     world the photometric loss and the depth error (AbsRel inside 3-50 m) both fall."""
