@@ -284,3 +284,24 @@ def test_bad_arguments_name_the_option(args, message, capsys):
     with pytest.raises(SystemExit) as e:
         main(args)
     assert e.value.code == 2 and message in capsys.readouterr().err
+
+
+def _motion_results(objects: dict[str, float]) -> dict:
+    t = tables.by_id("motion")
+    rows = []
+    for method, obj in objects.items():
+        vals = [obj if c in tables.OBJECTS else 30.0 for _, c in t.columns]
+        rows.append(values.RowValues("", method, "bevlab", vals, sum(vals) / len(vals)))
+    return {"motion": rows}
+
+
+def test_motion_target_measures_the_recovered_share_or_says_there_is_nothing_to_recover():
+    names = [r.method for r in tables.by_id("motion").rows]  # static, plain, mask, flow
+    ok, text = trends.motion_recovered(_motion_results(dict(zip(names, (10, 4, 5, 8)))), "bevlab")
+    assert ok and "the better (flow) recovers 67 % of the loss" in text
+    ok, text = trends.motion_recovered(_motion_results(dict(zip(names, (10, 4, 5, 6)))), "bevlab")
+    assert not ok and "recovers 33 %" in text
+    ok, text = trends.motion_recovered(
+        _motion_results(dict(zip(names, (0.5, 0.7, 0.6, 0.1)))), "bevlab"
+    )
+    assert not ok and "loses no object IoU to motion here" in text and "nan" not in text
