@@ -8,8 +8,9 @@ bevlab's own folders:
 
 - ``<labels_root>/<sample_data token>.png``: PON's BEV labels (14 classes bit-packed in a
   16-bit PNG, bit 14 invalid), one per CAM_FRONT keyframe;
-- ``<root>/bevlab/depth/<source>/<sample_data token>.png``: precomputed z-depth, uint16,
-  ``scale`` (value per metre) in ``<source>/meta.json``; any resolution;
+- ``<root>/bevlab/depth/<source>/<sample_data token>.png|.npy``: precomputed z-depth in
+  the format its ``meta.json`` states (``bevlab.data.depth_store``: 16-bit PNG with a
+  scale, or float16 .npy); any resolution;
 - ``<root>/bevlab/pv/<source>/<sample_data token>.png``: PV labels (uint8 ids, 255 ignore),
   ``<source>/classes.json`` = ``{"classes": [names], "to_bev": {name: [BEV classes]}}``.
 
@@ -35,7 +36,8 @@ import torch
 from PIL import Image
 from torch.utils.data import Dataset
 
-from bevlab.data.encodings import decode_depth, decode_multilabel, read_png
+from bevlab.data.depth_store import DepthStore
+from bevlab.data.encodings import decode_multilabel, read_png
 from bevlab.data.synthetic import TargetConfig, load_or_skip, target_frames
 from bevlab.geometry import from_quaternion, scale_intrinsics
 
@@ -193,11 +195,7 @@ class NuScenesSequences(Dataset):
                         f"token>.png files, see bevlab.data.nuscenes); the preparation "
                         f"command (python -m bevlab.data.prepare) is not built yet"
                     )
-            meta = self.depth_dir / "meta.json"
-            try:
-                self.depth_scale = float(json.loads(meta.read_text())["scale"])
-            except (OSError, ValueError, KeyError) as e:
-                raise ValueError(f"{meta}: expected {{'scale': <value per metre>}} ({e})") from None
+            self.depth = DepthStore(self.depth_dir)
             self._lut, self._pv_ok = _pv_mapping(self.pv_dir, list(PON_CLASSES))
 
     def __len__(self) -> int:
@@ -211,7 +209,7 @@ class NuScenesSequences(Dataset):
         return sub
 
     def _resized(self, path: Path) -> np.ndarray:
-        """A label or depth PNG resized (nearest) to ``size``."""
+        """A label PNG resized (nearest) to ``size``."""
         return np.array(Image.fromarray(read_png(path)).resize(self.size, Image.NEAREST))
 
     def __getitem__(self, i: int) -> dict:
@@ -246,8 +244,7 @@ class NuScenesSequences(Dataset):
             tgt = [min(max(t + o, 0), n - 1) for o in self.targets.offsets]
 
             def depth_of(k: int) -> torch.Tensor:
-                raw = self._resized(self.depth_dir / f"{frames[k].token}.png")
-                return decode_depth(raw, self.depth_scale)
+                return self.depth.read(frames[k].token, self.size)
 
             def pv_of(k: int) -> tuple[torch.Tensor, torch.Tensor]:
                 ids = torch.from_numpy(self._resized(self.pv_dir / f"{frames[k].token}.png")).long()
