@@ -87,7 +87,10 @@ def test_missing_depth_names_the_folder(nusc_root, tmp_path):
     root = tmp_path / "n"
     shutil.copytree(nusc_root, root)
     shutil.rmtree(root / "bevlab" / "depth")
-    with pytest.raises(FileNotFoundError, match="no precomputed depth for RendBEV"):
+    with pytest.raises(
+        FileNotFoundError,
+        match=r"no precomputed depth for RendBEV.*python -m bevlab.data.prepare depth",
+    ):
         _ds(root)
 
 

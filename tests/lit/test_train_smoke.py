@@ -245,3 +245,19 @@ def test_rendbev_with_bev_flow_trains_the_flow_head(shared):
     state = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)["state_dict"]
     last = state["flow_head.3.weight"]
     assert last.abs().sum() > 0  # it started at zero: the rendering loss moved it
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        [],  # depth renderer
+        ["+motion=flow", "dataset=synthetic_nuscenes"],  # the renderer follows the BEV flow
+        ["+experiment=kitti360_1pct_bts", "dataset=synthetic_kitti360"],  # through a field
+    ],
+    ids=["depth", "flow", "bts"],
+)
+def test_visualiser_renders_with_every_input_the_renderer_reads(shared, overrides):
+    run = shared / f"vis_{len(overrides)}_{overrides[0][1:6] if overrides else 'depth'}"
+    run.mkdir()
+    train(_cfg(run, [*overrides, "trainer.vis_every=2"]), run)
+    assert list(run.glob("**/vis/step_000002.png"))  # the run's, or its RendBEV stage's

@@ -14,6 +14,7 @@ Other keys (``model``, ``checkpoint``, ...) are kept as provenance.
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -21,7 +22,7 @@ import numpy as np
 import torch
 from PIL import Image
 
-from bevlab.data.encodings import read_png
+from bevlab.data.encodings import atomic_write_bytes, read_png
 
 FORMATS = ("png_uint16", "npy_float16")
 
@@ -92,12 +93,13 @@ class DepthStore:
     def write(self, key: str, depth: np.ndarray) -> Path:
         """Store z-depth (H, W) metres of frame ``key`` in this folder's format."""
         path = self.path(key)
-        path.parent.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
         if self.format == "png_uint16":
             v = np.clip(np.round(np.nan_to_num(depth) * self.scale), 0, 65535).astype(np.uint16)
-            Image.fromarray(v).save(path)
+            Image.fromarray(v).save(buf, format="PNG")
         else:
-            np.save(path, np.nan_to_num(depth).astype(np.float16))
+            np.save(buf, np.nan_to_num(depth).astype(np.float16))
+        atomic_write_bytes(path, buf.getvalue())  # an interrupted run leaves no half file
         return path
 
     @staticmethod

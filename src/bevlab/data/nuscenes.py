@@ -190,10 +190,17 @@ class NuScenesSequences(Dataset):
         if self.with_targets:
             for d, what in ((self.depth_dir, "depth"), (self.pv_dir, "PV labels")):
                 if not d.is_dir():
+                    how = (
+                        f"python -m bevlab.data.prepare depth --root {self.nusc.root} "
+                        f"--version {self.nusc.version} --hub <Metric3D clone> --checkpoint "
+                        f"<.pth> --name {self.depth_source}"
+                        if what == "depth"
+                        else "see bevlab.data.nuscenes for the layout; their import "
+                        "command is not built yet"
+                    )
                     raise FileNotFoundError(
-                        f"{d}: no precomputed {what} for RendBEV (expected <sample_data "
-                        f"token>.png files, see bevlab.data.nuscenes); the preparation "
-                        f"command (python -m bevlab.data.prepare) is not built yet"
+                        f"{d}: no precomputed {what} for RendBEV (expected one file per "
+                        f"sample_data token); {how}"
                     )
             self.depth = DepthStore(self.depth_dir)
             self._lut, self._pv_ok = _pv_mapping(self.pv_dir, list(PON_CLASSES))

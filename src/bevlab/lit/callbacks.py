@@ -77,15 +77,18 @@ class Visualiser(L.Callback):
             panels = [batch["image"][0].permute(1, 2, 0).mul(255).byte().numpy()]
             panels.append(self._classes(bev[0], pl_module.multilabel)[::-1])
             if pl_module.renderer is not None and "tgt_depth" in batch:
-                pv, valid = pl_module.renderer(
-                    bev,
-                    batch["tgt_depth"][:1],
-                    batch["tgt_K"][:1],
-                    batch["T_ref_tgt"][:1],
-                    batch["T_bev_cam"][:1],
+                first = {k: v[:1] for k, v in batch.items() if torch.is_tensor(v)}
+                flow = (
+                    pl_module.flow_head(
+                        pl_module.model.features(first["image"], first["K"], first["T_bev_cam"])
+                    )
+                    if pl_module.flow_head is not None
+                    else None
                 )
-                tgt = batch["tgt_semantics"][0, 0]
-                mask = (valid[0, 0] & batch["tgt_valid"][0, 0]).numpy()[..., None]
+                pv, valid = pl_module.render(first, bev, flow)
+                s = pl_module.ray_stride
+                tgt = batch["tgt_semantics"][0, 0][..., ::s, ::s]
+                mask = (valid[0, 0] & batch["tgt_valid"][0, 0, ::s, ::s]).numpy()[..., None]
                 panels.append(self._classes(pv[0, 0], pl_module.multilabel) * mask)
                 panels.append(self._classes(tgt, pl_module.multilabel, is_target=True) * mask)
         h = max(p.shape[0] for p in panels)

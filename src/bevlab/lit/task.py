@@ -103,6 +103,24 @@ class BEVTask(L.LightningModule):
     def forward(self, batch: dict) -> torch.Tensor:
         return self.model(batch["image"], batch["K"], batch["T_bev_cam"])
 
+    @property
+    def ray_stride(self) -> int:
+        """The renderer renders every s-th pixel of every s-th row of the targets."""
+        return getattr(self.renderer, "ray_stride", 1)
+
+    def render(
+        self, batch: dict, bev: torch.Tensor, flow: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``bev`` (B, C, Hb, Wb) rendered into the batch's target views: (B, S, C, H', W')
+        and valid (B, S, H', W'), with every input the renderer reads from the batch (the
+        world's occupancy, the target images) and the BEV flow."""
+        extra = {k: batch[k] for k in ("occupancy", "tgt_image") if k in batch}
+        if flow is not None:
+            extra.update(flow=flow, tgt_dt=batch["tgt_dt"])
+        return self.renderer(
+            bev, batch["tgt_depth"], batch["tgt_K"], batch["T_ref_tgt"], batch["T_bev_cam"], **extra
+        )
+
     def _losses(self, batch: dict) -> dict[str, torch.Tensor]:
         t0 = time.perf_counter()
         flow = None
@@ -117,19 +135,8 @@ class BEVTask(L.LightningModule):
                 raise RuntimeError(
                     "mode=rendbev received a batch with BEV labels: no BEV label may reach training"
                 )
-            # inputs only some renderers read: the world's occupancy, the target images
-            extra = {k: batch[k] for k in ("occupancy", "tgt_image") if k in batch}
-            if flow is not None:
-                extra.update(flow=flow, tgt_dt=batch["tgt_dt"])
-            pred, valid = self.renderer(
-                bev,
-                batch["tgt_depth"],
-                batch["tgt_K"],
-                batch["T_ref_tgt"],
-                batch["T_bev_cam"],
-                **extra,
-            )
-            s = getattr(self.renderer, "ray_stride", 1)  # rendered at every s-th pixel
+            pred, valid = self.render(batch, bev, flow)
+            s = self.ray_stride
             valid = valid & batch["tgt_valid"][..., ::s, ::s]
             target = batch["tgt_semantics"][..., ::s, ::s]
             pred = pred.flatten(0, 1)

@@ -1,0 +1,102 @@
+"""``python -m bevlab.data.prepare depth`` on the nuScenes fixture with a stand-in Metric3D
+(a local hub folder whose model predicts a constant canonical depth)."""
+
+import shutil
+
+import pytest
+import torch
+
+from bevlab.data.depth_store import DepthStore
+from bevlab.data.nuscenes import NuScenesIndex
+from bevlab.data.prepare import main
+from bevlab.data.prepare_depth import CANONICAL_FOCAL, INPUT_HW
+from tests.fixtures.nuscenes import FX, H, W, write_nuscenes
+
+HUBCONF = '''
+import torch
+
+
+class Net(torch.nn.Module):
+    """Predicts 5 x w m at the canonical focal length for every input pixel."""
+
+    def __init__(self):
+        super().__init__()
+        self.w = torch.nn.Parameter(torch.ones(1))
+
+    def inference(self, data):
+        x = data["input"]
+        assert x.shape[-2:] == (616, 1064)
+        return torch.full((1, 1, *x.shape[-2:]), 5.0) * self.w, None, {}
+
+
+def metric3d_vit_small(pretrain=False, **kwargs):
+    return Net()
+'''
+
+
+@pytest.fixture()
+def setup(tmp_path):
+    root = write_nuscenes(tmp_path / "nuscenes")
+    hub = tmp_path / "Metric3D"
+    hub.mkdir()
+    (hub / "hubconf.py").write_text(HUBCONF)
+    ckpt = tmp_path / "m3d.pth"
+    torch.save({"model_state_dict": {"w": torch.tensor([2.0])}}, ckpt)
+    return root, hub, ckpt
+
+
+def _args(root, hub, ckpt, *extra):
+    return [
+        "depth",
+        "--root",
+        str(root),
+        "--version",
+        "v1.0-mini",
+        "--hub",
+        str(hub),
+        "--checkpoint",
+        str(ckpt),
+        "--name",
+        "m3d_test",
+        *extra,
+    ]
+
+
+def test_every_frame_gets_metric_depth_by_the_canonical_focal_rule(setup):
+    root, hub, ckpt = setup
+    assert main(_args(root, hub, ckpt)) == 0
+    store = DepthStore(root / "bevlab" / "depth" / "m3d_test")
+    assert store.format == "npy_float16" and store.meta["model"] == "metric3d_vit_small"
+    frames = [f for fs in NuScenesIndex(root, "v1.0-mini").scenes.values() for f in fs]
+    s = min(INPUT_HW[0] / H, INPUT_HW[1] / W)
+    expected = 10.0 * FX * s / CANONICAL_FOCAL  # 5 x w=2 at fx_scaled / 1000
+    for f in frames:
+        d = store.read(f.token)
+        assert d.shape == (H, W)
+        assert torch.allclose(d, torch.tensor(expected), rtol=1e-2), (d.mean(), expected)
+    # resumable: a second run finds every frame stored and needs no model at all
+    shutil.rmtree(hub)
+    assert main(_args(root, hub, ckpt)) == 0
+
+
+def test_checkpoint_without_the_models_weights_is_refused(setup, tmp_path):
+    root, hub, _ = setup
+    bad = tmp_path / "empty.pth"
+    torch.save({"model_state_dict": {}}, bad)
+    with pytest.raises(
+        ValueError,
+        match=r"empty.pth: 1 weights of metric3d_vit_small are not in the checkpoint.*'w'",
+    ):
+        main(_args(root, hub, bad))
+
+
+def test_missing_hub_checkpoint_or_changed_format_say_what_to_do(setup, tmp_path):
+    root, hub, ckpt = setup
+    with pytest.raises(FileNotFoundError, match=r"--hub .*nohub: no hubconf.py.*YvanYin/Metric3D"):
+        main(_args(root, tmp_path / "nohub", ckpt))
+    with pytest.raises(FileNotFoundError, match=r"--checkpoint .*none.pth: missing"):
+        main(_args(root, hub, tmp_path / "none.pth"))
+    assert not (root / "bevlab" / "depth" / "m3d_test").exists()  # nothing written on failure
+    assert main(_args(root, hub, ckpt)) == 0
+    with pytest.raises(SystemExit, match=r"this folder holds .*npy_float16.*asks for .*png_uint16"):
+        main(_args(root, hub, ckpt, "--format", "png_uint16"))
