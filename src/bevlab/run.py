@@ -398,31 +398,26 @@ def stage_config(cfg: DictConfig, overrides) -> DictConfig:
     return stage
 
 
-def pretrain_dir(stage: DictConfig) -> Path:
-    """Stable directory of a RendBEV pretraining, keyed by everything that changes it, so
-    that every fine-tuning recipe on the same data and model reuses one pretraining."""
-    keys = {
-        k: OmegaConf.to_container(stage[k], resolve=True)
-        for k in ("dataset", "model", "renderer", "loss", "optim")
-    }
+def stable_dir(stage: DictConfig, kind: str, blocks: tuple[str, ...]) -> Path:
+    """Stable directory ``<output_dir>/train/<kind>/<dataset>-<hash>`` of a stage that
+    several recipes share, keyed by the config ``blocks`` that change it and by the seed,
+    the target frames and the number of steps."""
+    keys = {k: OmegaConf.to_container(stage[k], resolve=True) for k in blocks}
     keys["seed"] = stage.seed
     keys["targets"] = OmegaConf.to_container(stage.ablation.targets, resolve=True)
     keys["steps"] = stage.trainer.max_steps
     h = overrides_hash(json.dumps(keys, sort_keys=True))
-    return Path(stage.paths.output_dir) / "train" / "pretrain" / f"{stage.dataset.name}-{h}"
+    return Path(stage.paths.output_dir) / "train" / kind / f"{stage.dataset.name}-{h}"
+
+
+def pretrain_dir(stage: DictConfig) -> Path:
+    """A RendBEV pretraining, reused by every fine-tuning recipe on the same data and model."""
+    return stable_dir(stage, "pretrain", ("dataset", "model", "renderer", "loss", "optim"))
 
 
 def field_dir(stage: DictConfig) -> Path:
-    """Stable directory of a density field's training, keyed by everything that changes
-    it, so that every recipe on the same data reuses one field."""
-    keys = {
-        k: OmegaConf.to_container(stage[k], resolve=True) for k in ("dataset", "field", "optim")
-    }
-    keys["seed"] = stage.seed
-    keys["targets"] = OmegaConf.to_container(stage.ablation.targets, resolve=True)
-    keys["steps"] = stage.trainer.max_steps
-    h = overrides_hash(json.dumps(keys, sort_keys=True))
-    return Path(stage.paths.output_dir) / "train" / "field" / f"{stage.dataset.name}-{h}"
+    """A density field's training, reused by every recipe on the same data."""
+    return stable_dir(stage, "field", ("dataset", "field", "optim"))
 
 
 def make_trainer(
