@@ -127,6 +127,26 @@ def test_recipe_runs_end_to_end_on_the_fixture(nusc_root, tmp_path):
     assert "finetune" in r.stdout and "val IoU (nuscenes" in r.stdout
 
 
+def test_density_field_trains_on_the_fixture(nusc_root, tmp_path):
+    """The density field's self-supervision reads nuScenes like the synthetic world: target
+    images of t-1 and t+1 beside each keyframe, depth of the reference frame for its error."""
+    from bevlab.run import train
+    from tests.helpers import smoke_config
+
+    cfg = smoke_config(
+        tmp_path,
+        [
+            "+experiment=density_field",
+            "dataset=nuscenes",
+            f"dataset.root={nusc_root}",
+            "dataset.version=v1.0-mini",
+            "dataset.image_size=[64,32]",
+        ],
+    )
+    m = train(cfg, tmp_path)
+    assert m["step"] == 4 and m["val/depth/abs_rel"] >= 0
+
+
 def test_the_official_devkit_loads_the_fixture(nusc_root):
     nuscenes = pytest.importorskip("nuscenes.nuscenes", reason="nuscenes-devkit not installed")
     n = nuscenes.NuScenes(version="v1.0-mini", dataroot=str(nusc_root), verbose=False)
