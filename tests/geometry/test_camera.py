@@ -32,7 +32,8 @@ def test_project_unproject_roundtrip(cam):
     assert torch.allclose(x[:, 2], d)
     px2, d2 = project(x, K)
     assert torch.allclose(px2, px, atol=1e-8) and torch.allclose(d2, d)
-    pts = torch.randn(50, 3, generator=g, dtype=torch.float64) * 5 + torch.tensor([0, 0, 20.0])
+    pts = torch.randn(50, 3, generator=g, dtype=torch.float64) * 5
+    pts[:, 2] = torch.rand(50, generator=g, dtype=torch.float64) * 39 + 1  # in front: 1-40 m
     px3, z = project(pts, K)
     assert torch.allclose(unproject_depth(px3, z, K), pts, atol=1e-8)
     rng = pts.norm(dim=-1)
