@@ -58,14 +58,16 @@ class BalancedBCE(nn.Module):
     ) -> torch.Tensor:
         C = logits.shape[1]
         shape = (1, C) + (1,) * (logits.dim() - 2)
+        v, n = class_valid(valid, logits)
+        # the mask as BCE's weight and a summed reduction: one fused pass, no loss map
         loss = F.binary_cross_entropy_with_logits(
             logits,
             targets.to(logits.dtype),
+            weight=v,
             pos_weight=self.pos_weight.view(shape),
-            reduction="none",
+            reduction="sum",
         )
-        v, n = class_valid(valid, loss)
-        return (loss * v).sum() / n.clamp(min=1.0)
+        return loss / n.clamp(min=1.0)
 
 
 class WeightedCE(nn.Module):

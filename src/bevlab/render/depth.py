@@ -76,10 +76,13 @@ class DepthRenderer(nn.Module):
         pts = pts @ T[..., :3, :3].transpose(-1, -2) + T[..., None, :3, 3]
         if flow is not None:
             pts = self._displace(pts, flow, tgt_dt)
-        vals, valid = sample_bev(bev, pts.reshape(B, S * H * W, 3), self.grid, self.z_band)
-        valid = valid & (depth.reshape(B, -1) > 0)
+        # one BEV per target (a copy of B x S small BEVs): the samples come out as
+        # (B * S, C, H * W), already in the (B, S, C, H, W) layout the losses read
         C = bev.shape[1]
-        return vals.reshape(B, C, S, H, W).transpose(1, 2), valid.reshape(B, S, H, W)
+        per_target = bev[:, None].expand(B, S, *bev.shape[1:]).reshape(B * S, *bev.shape[1:])
+        vals, valid = sample_bev(per_target, pts.reshape(B * S, H * W, 3), self.grid, self.z_band)
+        valid = valid & (depth.reshape(B * S, -1) > 0)
+        return vals.view(B, S, C, H, W), valid.view(B, S, H, W)
 
     def _displace(
         self, pts: torch.Tensor, flow: torch.Tensor, tgt_dt: torch.Tensor
