@@ -346,27 +346,15 @@ def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict
             if ckpt:
                 continue  # the pretraining given by path needs no field
             stage_dir = field_dir(stage)
-            if not (stage_dir / "metrics.json").is_file():
-                stage_dir.mkdir(parents=True, exist_ok=True)
-                OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
-                train_density(stage, stage_dir)
-            field_ckpt = str(stage_dir / "checkpoints" / "last.ckpt")
-            metrics.update(
-                stage_metrics(name, json.loads((stage_dir / "metrics.json").read_text()))
-            )
+            field_ckpt, done = train_shared_stage(stage, stage_dir)
+            metrics.update(stage_metrics(name, done))
         elif stage.mode == "rendbev":
             if ckpt:
                 stage_dirs[name] = str(Path(ckpt).parent.parent)
                 continue  # pretraining given by path
             stage_dir = pretrain_dir(stage)
-            if not (stage_dir / "metrics.json").is_file():
-                stage_dir.mkdir(parents=True, exist_ok=True)
-                OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
-                train_stage(stage, stage_dir)
-            ckpt = str(stage_dir / "checkpoints" / "last.ckpt")
-            metrics.update(
-                stage_metrics(name, json.loads((stage_dir / "metrics.json").read_text()))
-            )
+            ckpt, done = train_shared_stage(stage, stage_dir)
+            metrics.update(stage_metrics(name, done))
         else:
             if stage.mode == "finetune":
                 OmegaConf.update(stage, "init_ckpt", ckpt, force_add=True)
@@ -382,6 +370,17 @@ def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict
     write_json(run_dir / "stages.json", stage_dirs)
     write_json(run_dir / "metrics.json", metrics)
     return metrics
+
+
+def train_shared_stage(stage: DictConfig, stage_dir: Path) -> tuple[str, dict]:
+    """Train a stage that recipes share in its stable directory, unless it finished there
+    (its ``metrics.json`` exists); returns its last checkpoint and its metrics."""
+    if not (stage_dir / "metrics.json").is_file():
+        stage_dir.mkdir(parents=True, exist_ok=True)
+        OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
+        train_stage(stage, stage_dir)
+    metrics = json.loads((stage_dir / "metrics.json").read_text())
+    return str(stage_dir / "checkpoints" / "last.ckpt"), metrics
 
 
 def stage_metrics(name: str, metrics: dict) -> dict:
