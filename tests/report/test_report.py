@@ -68,6 +68,7 @@ def _comparable(cfg) -> dict:
         ("pv_pseudo", "kitti360_1pct", "kitti360"),
         ("kitti360_rendbev", "kitti360_1pct", "kitti360"),
         ("simplebev_kitti360_0pct", "simplebev_kitti360_1pct", "kitti360"),
+        ("simplebev_kitti360_0pct_bts", "simplebev_kitti360_1pct_bts", "kitti360"),
     ],
 )
 def test_rows_read_from_a_pretraining_are_the_recipe_they_stand_for(

@@ -254,17 +254,17 @@ TABLES: tuple[Table, ...] = (
         (
             Row(
                 "RendBEV",
-                Run("simplebev_kitti360_1pct"),
+                Run("simplebev_kitti360_1pct_bts"),
                 "pretrain/val",
                 group="0.0",
-                note="depth-based rendering (the thesis used BtS volumetric rendering here)",
+                note=BTS_NOTE + " (the pretraining of simplebev_kitti360_1pct_bts)",
             ),
             *(
                 r
                 for f in KITTI360_FRACTIONS
                 for r in (
                     Row("from scratch", Run(f"simplebev_kitti360_{f}pct_scratch"), group=f),
-                    Row("RendBEV", Run(f"simplebev_kitti360_{f}pct"), group=f),
+                    Row("RendBEV", Run(f"simplebev_kitti360_{f}pct_bts"), group=f),
                 )
             ),
         ),
