@@ -16,6 +16,7 @@ import torch
 from torch import nn
 
 from bevlab.data.datamodule import report_skipped
+from bevlab.lit.checkpointing import load_prefixed_weights
 from bevlab.lit.schedule import adamw_one_cycle
 from bevlab.losses.motion import flow_smoothness, mask_dynamic
 from bevlab.metrics import MaskedIoU
@@ -72,23 +73,9 @@ class BEVTask(L.LightningModule):
             self.load_model_weights(init_ckpt)
 
     def load_model_weights(self, path: str) -> None:
-        state = torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
-        model_state = {k[len("model.") :]: v for k, v in state.items() if k.startswith("model.")}
-        own = self.model.state_dict()
-        missing = [k for k in own if k not in model_state]
-        unexpected = [k for k in model_state if k not in own]
-        shapes = [
-            f"{k} {tuple(model_state[k].shape)} vs {tuple(v.shape)}"
-            for k, v in own.items()
-            if k in model_state and model_state[k].shape != v.shape
-        ]
-        if missing or unexpected or shapes:
-            raise ValueError(
-                f"{path}: checkpoint does not match the model config: missing {missing[:5]}, "
-                f"unexpected {unexpected[:5]}, shape (checkpoint vs model) {shapes[:5]}"
-                f" ({len(missing)} missing, {len(unexpected)} unexpected, {len(shapes)} shapes)"
-            )
-        self.model.load_state_dict(model_state)
+        load_prefixed_weights(
+            self.model, path, "model.", "checkpoint does not match the model config"
+        )
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         """Random states travel with the checkpoint, so a resumed run draws what an

@@ -14,6 +14,7 @@ import torch
 from torch import nn
 
 from bevlab.geometry import normalise_pixels
+from bevlab.lit.checkpointing import load_prefixed_weights
 from bevlab.render.density.field import DensityField
 
 
@@ -28,20 +29,9 @@ def load_field_weights(field: nn.Module, path: str | Path, prefix: str = "field.
             f"with 'python src/train.py +experiment=density_field', or use a *_bts recipe, "
             f"which trains one as its first stage)"
         )
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    state = state.get("state_dict", state)
-    own = {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
-    expected = field.state_dict()
-    missing = sorted(set(expected) - set(own))
-    unexpected = sorted(set(own) - set(expected))
-    shapes = [k for k in expected if k in own and own[k].shape != expected[k].shape]
-    if missing or unexpected or shapes:
-        raise ValueError(
-            f"{path}: the density field checkpoint does not match renderer.density.field: "
-            f"missing {missing[:5]}, unexpected {unexpected[:5]}, other shape {shapes[:5]} "
-            f"({len(missing)} missing, {len(unexpected)} unexpected, {len(shapes)} shapes)"
-        )
-    field.load_state_dict(own)
+    load_prefixed_weights(
+        field, path, prefix, "the density field checkpoint does not match renderer.density.field"
+    )
 
 
 class FieldDensity(nn.Module):
