@@ -100,3 +100,26 @@ def test_missing_hub_checkpoint_or_changed_format_say_what_to_do(setup, tmp_path
     assert main(_args(root, hub, ckpt)) == 0
     with pytest.raises(SystemExit, match=r"this folder holds .*npy_float16.*asks for .*png_uint16"):
         main(_args(root, hub, ckpt, "--format", "png_uint16"))
+
+
+def test_kitti360_frames_with_a_pose_get_depth_the_reader_finds(setup, tmp_path):
+    from bevlab.data.kitti360 import Kitti360Index, Kitti360Sequences
+    from bevlab.geometry import BEVGrid
+    from tests.fixtures import kitti360 as fx
+
+    _, hub, ckpt = setup
+    root = fx.write_kitti360(tmp_path / "kitti360")
+    args = ["depth", "--dataset", "kitti360", "--root", str(root), "--hub", str(hub)]
+    assert main([*args, "--checkpoint", str(ckpt), "--name", "m3d_test"]) == 0
+    store = DepthStore(root / "bevlab" / "depth" / "m3d_test")
+    seq, frame = fx.NO_POSE
+    assert not store.path(f"{seq}/{frame:010d}").exists()  # no pose: never rendered
+    s = min(INPUT_HW[0] / fx.H, INPUT_HW[1] / fx.W)
+    expected = 10.0 * fx.FX * s / CANONICAL_FOCAL
+    r = 25 / 42  # 8 SkyEye cells
+    ds = Kitti360Sequences(
+        Kitti360Index(root, root / "KITTI-360-BEV"), "val",
+        BEVGrid(x=(0.0, 88 * r), y=(48 * r, -48 * r), resolution=r),
+        depth_source="m3d_test", pv_to_bev={"road": "road"}, size=(fx.W, fx.H),
+    )  # fmt: skip
+    assert torch.allclose(ds[0]["tgt_depth"], torch.tensor(expected), rtol=1e-2)

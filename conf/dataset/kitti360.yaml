@@ -1,8 +1,39 @@
-# The real KITTI-360 with SkyEye's KITTI-360-BEV labels. The adapter is not built yet:
-# bevlab stops with a message; run the same recipe with dataset=synthetic_kitti360.
+# The real KITTI-360 in its native layout with SkyEye's KITTI-360-BEV labels
+# (bevlab.data.kitti360): front camera (rectified cam0), SkyEye's 8 classes and its
+# 704 x 768 grid of 25/336 m cells in the camera frame (x 0..52.4 m forward, y 28.6 m left
+# .. 28.6 m right), SkyEye's train/val splits and label-fraction files.
 defaults:
   - synthetic_kitti360
   - _self_
 name: kitti360
 kind: kitti360
 root: ${paths.data_dir}/kitti360
+labels_root: null                # SkyEye's KITTI-360-BEV; null: <root>/KITTI-360-BEV
+image_size: [1408, 384]          # (W, H) the thesis' input size (SkyEye's front_resize)
+camera_height: 1.55              # m above the ground (SkyEye's extrinsics)
+label_resolution: 0.07440476190476191  # m per mask pixel (25 m / 336 px)
+fraction_rule: skyeye            # labelled fraction: SkyEye's split/percentages/train_<p>.txt
+depth_source: metric3d           # <root>/bevlab/depth/<source>/<seq>/<frame>.png|.npy
+pv_source: s4c                   # <pv_root>, default <root>/bevlab/pv/<source>/
+pv_root: null
+pv_format: s4c                   # s4c: <seq>/image_00/data_192x640/<frame>.png, Cityscapes
+                                 # train ids | generic: <seq>/<frame>.png + classes.json
+pv_to_bev:                       # s4c: Cityscapes class -> BEV class (SkyEye's merge);
+  road: road                     # unlisted classes (pole, traffic light / sign,
+  sidewalk: sidewalk             # vegetation, sky, train) are ignored
+  building: building
+  wall: building
+  fence: building
+  terrain: terrain
+  person: person
+  rider: two_wheeler
+  motorcycle: two_wheeler
+  bicycle: two_wheeler
+  car: car
+  truck: truck
+  bus: truck
+grid:                            # SkyEye: 704 forward x 768 lateral cells
+  x: [0.0, 52.38095238095238]
+  y: [28.571428571428573, -28.571428571428573]
+  resolution: ${dataset.label_resolution}
+  z: [-1.0, 3.0]

@@ -19,6 +19,7 @@ from bevlab.config import overrides_hash
 from bevlab.data.datamodule import (
     MODES,
     BEVDataModule,
+    Kitti360DataModule,
     NuScenesDataModule,
     SyntheticDataModule,
     VSSimDataModule,
@@ -71,6 +72,26 @@ def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> BEVD
             pv_source=d.pv_source,
             **common,
         )
+    if cfg.dataset.kind == "kitti360":
+        if rig is not None:
+            raise ValueError("eval.viewpoints: only the synthetic world renders other viewpoints")
+        d = cfg.dataset
+        return Kitti360DataModule(
+            root=d.root,
+            labels_root=d.labels_root,
+            grid=bev_grid(cfg),
+            class_names=list(d.class_names),
+            size=tuple(d.image_size),
+            camera_height=d.camera_height,
+            label_resolution=d.label_resolution,
+            depth_source=d.depth_source,
+            pv_root=d.pv_root,
+            pv_source=d.pv_source,
+            pv_format=d.pv_format,
+            pv_to_bev=OmegaConf.to_container(d.pv_to_bev, resolve=True),
+            fraction_rule=d.fraction_rule,
+            **common,
+        )
     if cfg.dataset.kind == "vssim":
         d = cfg.dataset
         if rig is None and d.world.get("rig_sampler"):
@@ -89,9 +110,8 @@ def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> BEVD
         )
     if cfg.dataset.kind != "synthetic":
         raise ValueError(
-            f"dataset '{cfg.dataset.name}' (expected at {cfg.dataset.root}): bevlab cannot read the "
-            f"real {cfg.dataset.kind} data yet (its adapter is not built); run the same recipe on "
-            f"the synthetic twin with dataset=synthetic_{cfg.dataset.kind}"
+            f"dataset.kind: expected synthetic, nuscenes, kitti360 or vssim, got "
+            f"'{cfg.dataset.kind}' (dataset '{cfg.dataset.name}')"
         )
     world = OmegaConf.to_container(cfg.dataset.world, resolve=True)
     if rig is not None:  # a fixed viewpoint: no random rigs of training

@@ -100,3 +100,18 @@ def test_points_to_bev_gradcheck():
     T = CameraMount(height=1.5, pitch=5.0).T_bev_cam(torch.float64)
     x = torch.randn(4, 3, dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(lambda p: points_to_bev(p, T), (x,))
+
+
+def test_cells_in_a_label_grid_windows_and_coarsens():
+    labels = BEVGrid(x=(0.0, 8.0), y=(4.0, -4.0), resolution=0.5)  # 16 x 16
+    rows, cols = BEVGrid(x=(1.0, 5.0), y=(2.0, -2.0), resolution=1.0).cells_in(labels)
+    # a 1 m cell covers two 0.5 m label cells; its centre is in the second one
+    assert rows.tolist() == [3, 5, 7, 9] and cols.tolist() == [5, 7, 9, 11]
+    same = BEVGrid(x=(0.5, 1.5), y=(4.0, 3.0), resolution=0.5).cells_in(labels)
+    assert same[0].tolist() == [1, 2] and same[1].tolist() == [0, 1]
+    with pytest.raises(ValueError, match="not on whole cells"):
+        BEVGrid(x=(0.25, 4.25), y=(2.0, -2.0), resolution=1.0).cells_in(labels)
+    with pytest.raises(ValueError, match="not on whole cells"):
+        BEVGrid(x=(0.0, 3.0), y=(2.0, -1.0), resolution=0.75).cells_in(labels)
+    with pytest.raises(ValueError, match="not inside the label grid"):
+        BEVGrid(x=(0.0, 9.0), y=(2.0, -2.0), resolution=0.5).cells_in(labels)

@@ -141,8 +141,8 @@ def test_real_dataset_missing_says_what_to_do(tmp_path):
     ):
         train(_cfg(tmp_path, ["+experiment=nuscenes_5pct"]), tmp_path)
     with pytest.raises(
-        ValueError,
-        match=r"expected at .*kitti360.*cannot read the real kitti360.*dataset=synthetic_kitti360",
+        FileNotFoundError,
+        match=r"KITTI-360 not found at .*kitti360 .*missing \[.*perspective.txt.*dataset=synthetic_kitti360",
     ):
         train(_cfg(tmp_path, ["+experiment=kitti360_rendbev"]), tmp_path)
     assert not list(tmp_path.glob("**/checkpoints")), "work started before the data was checked"

@@ -115,11 +115,12 @@ def test_plan_shares_runs_and_uses_the_synthetic_twin_without_data(tmp_path):
         matrix.plan(ALL, "fast", sources)
 
 
-def test_present_but_unreadable_dataset_says_so(tmp_path):
+def test_present_dataset_is_read_where_it_is(tmp_path):
     (tmp_path / "data" / "kitti360").mkdir(parents=True)
     src = matrix.data_source("kitti360", (f"paths.data_dir={tmp_path}/data",))
-    assert src.overrides == ("dataset=synthetic_kitti360",)
-    assert "present at" in src.caption and "no reader" in src.caption
+    assert src.overrides == () and src.caption.startswith("real KITTI-360")
+    src = matrix.data_source("nuscenes", (f"paths.data_dir={tmp_path}/data",))
+    assert src.overrides == ("dataset=synthetic_nuscenes",) and "no nuScenes at" in src.caption
 
 
 def _fake_job(tmp_path, run: Run, metrics: dict) -> matrix.Job:

@@ -1,5 +1,5 @@
 """LightningDataModules: what every dataset shares (``BEVDataModule``), the synthetic
-world (``SyntheticDataModule``) and nuScenes (``NuScenesDataModule``)."""
+world (``SyntheticDataModule``), nuScenes, KITTI-360 and VS-Sim."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import lightning as L
 import torch
 from torch.utils.data import DataLoader
 
+from bevlab.data.kitti360 import Kitti360Index, Kitti360Sequences, labelled_ids
 from bevlab.data.nuscenes import SEMI_BEVSEG_KEYFRAMES, NuScenesIndex, NuScenesSequences
 from bevlab.data.sampler import EpochShuffleSampler
 from bevlab.data.synthetic import (
@@ -89,19 +90,18 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
     def has_split(self, split: str) -> bool:
         return True
 
+    def labelled(self, train_set) -> list[tuple[str, int]]:
+        """The reference frames of ``train_set`` whose BEV labels training may use."""
+        return label_fraction(
+            train_set.index, self.fraction, self.fraction_rule, self.seed, self.frames_per_sequence
+        )
+
     def setup(self, stage: str | None = None) -> None:
         """``fit`` (or None) builds the training set; every stage builds val and test."""
         if stage in (None, "fit"):
             self.train_set = self.make_split("train", self.targets, train=True)
             if not self.label_free:
-                refs = label_fraction(
-                    self.train_set.index,
-                    self.fraction,
-                    self.fraction_rule,
-                    self.seed,
-                    self.frames_per_sequence,
-                )
-                self.train_set = self.train_set.select(refs)
+                self.train_set = self.train_set.select(self.labelled(self.train_set))
         self.val_set = self._eval_set("val")
         self.test_set = self._eval_set("test") if self.has_split("test") else self.val_set
 
@@ -218,6 +218,73 @@ class NuScenesDataModule(BEVDataModule):
             seed=self.seed,
             on_error=self.on_error,
             target_images=self.target_images,
+        )
+
+
+class Kitti360DataModule(BEVDataModule):
+    """KITTI-360 with SkyEye's KITTI-360-BEV labels (``bevlab.data.kitti360``): SkyEye's
+    train/val splits; the labelled fraction is SkyEye's percentage file (``fraction_rule:
+    skyeye``) or bevlab's rules over the train split; the test split is val."""
+
+    def __init__(
+        self,
+        root: str,
+        labels_root: str | None,
+        grid,
+        class_names: list[str],
+        size: tuple[int, int] = (1408, 384),
+        camera_height: float = 1.55,
+        label_resolution: float = 25.0 / 336.0,
+        depth_source: str = "metric3d",
+        pv_root: str | None = None,
+        pv_source: str = "s4c",
+        pv_format: str = "s4c",
+        pv_to_bev: dict | None = None,
+        **kwargs,
+    ):
+        super().__init__(**kwargs)
+        self.root = Path(root)
+        self.labels_root = Path(labels_root) if labels_root else self.root / "KITTI-360-BEV"
+        self.reader = dict(
+            grid=grid,
+            class_names=list(class_names),
+            size=tuple(size),
+            camera_height=camera_height,
+            label_resolution=label_resolution,
+            depth_source=depth_source,
+            pv_root=Path(pv_root) if pv_root else None,
+            pv_source=pv_source,
+            pv_format=pv_format,
+            pv_to_bev=dict(pv_to_bev or {}),
+        )
+
+    def prepare_data(self) -> None:
+        self.kitti = Kitti360Index(self.root, self.labels_root)
+
+    def has_split(self, split: str) -> bool:
+        return split != "test"
+
+    def labelled(self, train_set: Kitti360Sequences) -> list[tuple[str, int]]:
+        if self.fraction_rule != "skyeye":
+            return super().labelled(train_set)
+        wanted = labelled_ids(self.labels_root, self.fraction)
+        return [r for r in train_set.index if train_set.sample_id(r) in wanted]
+
+    def make_split(self, split: str, targets: TargetConfig, train: bool) -> Kitti360Sequences:
+        if not hasattr(self, "kitti"):
+            self.prepare_data()
+        label_free = train and self.label_free
+        depth = self.root / "bevlab" / "depth" / self.reader["depth_source"]
+        return Kitti360Sequences(
+            self.kitti,
+            split,
+            targets=targets,
+            load_bev=not label_free,
+            with_targets=label_free or (not train and depth.is_dir()),
+            seed=self.seed,
+            on_error=self.on_error,
+            target_images=self.target_images,
+            **self.reader,
         )
 
 

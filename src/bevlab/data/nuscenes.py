@@ -38,6 +38,7 @@ from torch.utils.data import Dataset
 
 from bevlab.data.depth_store import DepthStore
 from bevlab.data.encodings import decode_multilabel, read_png
+from bevlab.data.pv_labels import multilabel_lut, read_class_map
 from bevlab.data.synthetic import TargetConfig, load_or_skip, target_frames
 from bevlab.geometry import from_quaternion, scale_intrinsics
 
@@ -128,27 +129,6 @@ class NuScenesIndex:
         )
 
 
-def _pv_mapping(folder: Path, bev_classes: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
-    """LUT (n_pv + 1, C) bool from PV ids to BEV classes, and valid ids (256,) bool."""
-    path = folder / "classes.json"
-    try:
-        spec = json.loads(path.read_text())
-        classes, to_bev = spec["classes"], spec["to_bev"]
-    except (OSError, ValueError, KeyError) as e:
-        raise ValueError(
-            f"{path}: expected {{'classes': [...], 'to_bev': {{name: [BEV classes]}}}} ({e})"
-        ) from None
-    lut = torch.zeros(256, len(bev_classes), dtype=torch.bool)
-    for i, name in enumerate(classes):
-        for c in to_bev.get(name, []):
-            if c not in bev_classes:
-                raise ValueError(f"{path}: '{name}' maps to unknown BEV class '{c}'")
-            lut[i, bev_classes.index(c)] = True
-    valid = torch.zeros(256, dtype=torch.bool)
-    valid[: len(classes)] = True
-    return lut, valid
-
-
 @dataclass
 class NuScenesSequences(Dataset):
     """Samples of one PON split (batch keys as ``SyntheticSequences``). ``size`` is the
@@ -203,7 +183,9 @@ class NuScenesSequences(Dataset):
                         f"sample_data token); {how}"
                     )
             self.depth = DepthStore(self.depth_dir)
-            self._lut, self._pv_ok = _pv_mapping(self.pv_dir, list(PON_CLASSES))
+            classes, to_bev = read_class_map(self.pv_dir)
+            where = str(self.pv_dir / "classes.json")
+            self._lut, self._pv_ok = multilabel_lut(classes, to_bev, PON_CLASSES, where)
 
     def __len__(self) -> int:
         return len(self.index)

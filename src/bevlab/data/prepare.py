@@ -1,32 +1,71 @@
 """Dataset preparation: ``python -m bevlab.data.prepare <command> ...``.
 
 Commands:
-    depth   Metric3D v2 z-depth of every CAM_FRONT frame (keyframes and sweeps) of a
-            nuScenes root, into ``<root>/bevlab/depth/<name>/`` in a format stated in its
-            ``meta.json`` (``bevlab.data.depth_store``); resumable: frames already stored
-            are skipped, so rerunning the same command continues.
+    depth   Metric3D v2 z-depth of every frame RendBEV may render: every CAM_FRONT frame
+            (keyframes and sweeps) of a nuScenes root, or every posed front-camera frame
+            of a KITTI-360 root (``--dataset kitti360``), into ``<root>/bevlab/depth/<name>/``
+            in a format stated in its ``meta.json`` (``bevlab.data.depth_store``);
+            resumable: frames already stored are skipped, so rerunning the same command
+            continues.
 
-Not built yet: PON label generation, PV pseudolabel import, KITTI-360.
+Not built yet: PON label generation (nuScenes BEV labels from the map expansion and the
+boxes). KITTI-360's BEV labels are SkyEye's KITTI-360-BEV and its PV pseudolabels S4C's,
+both read as downloaded.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 from rich.progress import Progress
 
 from bevlab.data.depth_store import FORMATS, DepthStore
+from bevlab.data.kitti360 import read_cam0_to_world, read_perspective
 from bevlab.data.nuscenes import NuScenesIndex, missing_dataset
 from bevlab.data.prepare_depth import load_metric3d, predict_depth, read_rgb
 
 
-def depth(a: argparse.Namespace) -> int:
-    root = Path(a.root)
-    missing = missing_dataset(root, a.version)
+@dataclass
+class DepthFrame:
+    key: str  # the depth store's key of the frame
+    image: Path
+    fx: float  # focal length (px) at the native image size
+    size: tuple[int, int]  # native (W, H)
+
+
+def nuscenes_frames(root: Path, version: str) -> list[DepthFrame]:
+    """Every CAM_FRONT sample_data frame (keyframes and sweeps)."""
+    missing = missing_dataset(root, version)
     if missing:
         raise SystemExit(f"nuScenes not found at {root}: missing {missing[:4]}")
+    frames = [f for fs in NuScenesIndex(root, version).scenes.values() for f in fs]
+    return [DepthFrame(f.token, root / f.filename, float(f.K[0, 0]), f.size) for f in frames]
+
+
+def kitti360_frames(root: Path) -> list[DepthFrame]:
+    """Every rectified cam0 frame with a pose, of every drive in ``data_poses/``."""
+    calib = root / "calibration" / "perspective.txt"
+    drives = sorted((root / "data_poses").glob("*/cam0_to_world.txt"))
+    if not calib.is_file() or not drives:
+        raise SystemExit(
+            f"KITTI-360 not found at {root}: expected {calib} and data_poses/<drive>/cam0_to_world.txt"
+        )
+    K, size = read_perspective(calib)
+    out = []
+    for poses in drives:
+        seq = poses.parent.name
+        for f in sorted(read_cam0_to_world(poses)):
+            image = root / "data_2d_raw" / seq / "image_00" / "data_rect" / f"{f:010d}.png"
+            out.append(DepthFrame(f"{seq}/{f:010d}", image, float(K[0, 0]), size))
+    return out
+
+
+def depth(a: argparse.Namespace) -> int:
+    root = Path(a.root)
+    frames = nuscenes_frames(root, a.version) if a.dataset == "nuscenes" else kitti360_frames(root)
     folder = root / "bevlab" / "depth" / a.name
     provenance = {"model": a.model, "checkpoint": Path(a.checkpoint).name}
     wanted = {"format": a.format, **({"scale": a.scale} if a.format == "png_uint16" else {})}
@@ -39,9 +78,8 @@ def depth(a: argparse.Namespace) -> int:
                 f"{folder / 'meta.json'}: this folder holds {stated}; the command asks for "
                 f"{ {**wanted, **provenance} } (use another --name, or remove the folder)"
             )
-    frames = [f for fs in NuScenesIndex(root, a.version).scenes.values() for f in fs]
-    todo = [f for f in frames if store is None or not store.path(f.token).is_file()]
-    print(f"{len(frames)} CAM_FRONT frames, {len(frames) - len(todo)} already in {folder}")
+    todo = [f for f in frames if store is None or not store.path(f.key).is_file()]
+    print(f"{len(frames)} frames, {len(frames) - len(todo)} already in {folder}")
     if not todo:
         return 0
     net = load_metric3d(a.hub, a.model, a.checkpoint)  # before any file is written
@@ -50,12 +88,12 @@ def depth(a: argparse.Namespace) -> int:
     with Progress() as bar:
         task = bar.add_task("depth", total=len(todo))
         for f in todo:
-            rgb = read_rgb(root / f.filename)
+            rgb = read_rgb(f.image)
             if (rgb.shape[1], rgb.shape[0]) != tuple(f.size):
                 raise SystemExit(
-                    f"{root / f.filename}: {rgb.shape[1]}x{rgb.shape[0]}, but calibrated_sensor is for {f.size}"
+                    f"{f.image}: {rgb.shape[1]}x{rgb.shape[0]}, but the calibration is for {f.size}"
                 )
-            store.write(f.token, predict_depth(net, rgb, float(f.K[0, 0])))
+            store.write(f.key, predict_depth(net, rgb, f.fx))
             bar.advance(task)
     print(json.dumps({"stored": len(todo), "folder": str(folder)}))
     return 0
@@ -66,11 +104,15 @@ def main(argv=None) -> int:
         prog="python -m bevlab.data.prepare", description=__doc__.split("\n")[0]
     )
     sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("depth", help="Metric3D v2 depth of every nuScenes CAM_FRONT frame")
+    d = sub.add_parser("depth", help="Metric3D v2 depth of every frame of a dataset")
+    d.add_argument("--dataset", default="nuscenes", choices=("nuscenes", "kitti360"))
     d.add_argument(
-        "--root", required=True, help="nuScenes root (the folder with v1.0-*/, samples/, sweeps/)"
+        "--root",
+        required=True,
+        help="dataset root (nuScenes: v1.0-*/, samples/, sweeps/; KITTI-360: calibration/, "
+        "data_2d_raw/, data_poses/)",
     )
-    d.add_argument("--version", default="v1.0-trainval")
+    d.add_argument("--version", default="v1.0-trainval", help="nuScenes version")
     d.add_argument("--hub", required=True, help="local clone of YvanYin/Metric3D (has hubconf.py)")
     d.add_argument("--checkpoint", required=True, help="local Metric3D checkpoint (.pth)")
     d.add_argument(

@@ -150,38 +150,24 @@ class VSSimSequences(Dataset):
             n = len(self.poses[s])
             self.index += [(f"{v}:{s}", k) for v in self.viewpoints for k in range(n)]
 
-    def _bev_mapping(self) -> tuple[torch.Tensor, tuple[int, int]]:
-        """(256,) id map of bev.json's classes to ``class_names`` and the (row, column) of
-        the dataset grid's first cell in the masks' grid."""
+    def _bev_mapping(self) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """(256,) id map of bev.json's classes to ``class_names`` and the rows and columns
+        of the masks' grid that hold the dataset grid's cells (``BEVGrid.cells_in``)."""
         path = self.root / "bev.json"
         b = json.loads(path.read_text())
         lut = torch.full((256,), IGNORE, dtype=torch.long)
         for i, c in enumerate(b["classes"]):
             if c in self.class_names:
                 lut[i] = self.class_names.index(c)
-        res = float(b["resolution"])
-        g = self.grid
-        r0, c0 = (g.x[0] - b["x"][0]) / res, (b["y"][0] - g.y[0]) / res
-        if (
-            abs(res - g.resolution) > 1e-6
-            or abs(r0 - round(r0)) > 1e-3
-            or abs(c0 - round(c0)) > 1e-3
-        ):
+        masks = BEVGrid(x=b["x"], y=b["y"], resolution=b["resolution"])
+        self._bev_grid_shape = masks.shape
+        try:
+            return lut, self.grid.cells_in(masks)
+        except ValueError as e:
             raise ValueError(
-                f"{path}: the BEV masks' grid (x {b['x']}, y {b['y']}, {res} m) does not contain "
-                f"dataset.grid (x {list(g.x)}, y {list(g.y)}, {g.resolution} m) on whole cells"
-            )
-        self._bev_grid_shape = (
-            round((b["x"][1] - b["x"][0]) / res),
-            round((b["y"][0] - b["y"][1]) / res),
-        )
-        (Hb, Wb), (rows, cols) = g.shape, self._bev_grid_shape
-        if r0 < -1e-3 or c0 < -1e-3 or round(r0) + Hb > rows or round(c0) + Wb > cols:
-            raise ValueError(
-                f"{path}: the BEV masks' grid (x {b['x']}, y {b['y']}) does not contain "
-                f"dataset.grid (x {list(g.x)}, y {list(g.y)})"
-            )
-        return lut, (round(r0), round(c0))
+                f"{path}: the BEV masks' grid (x {b['x']}, y {b['y']}, {b['resolution']} m) "
+                f"does not contain dataset.grid on whole cells ({e})"
+            ) from None
 
     def __len__(self) -> int:
         return len(self.index)
@@ -251,8 +237,7 @@ class VSSimSequences(Dataset):
                     f"{path}: BEV mask is {tuple(raw.shape)} but bev.json's grid is "
                     f"{self._bev_grid_shape} (rows, columns)"
                 )
-            lut, (r0, c0) = self._bev_lut
-            Hb, Wb = self.grid.shape
-            ids = lut[raw[r0 : r0 + Hb, c0 : c0 + Wb]]
+            lut, (rows, cols) = self._bev_lut
+            ids = lut[raw[rows][:, cols]]
             out.update(bev_target=ids, bev_valid=ids != IGNORE)
         return out

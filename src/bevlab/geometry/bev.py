@@ -75,6 +75,32 @@ class BEVGrid:
         xx, yy = torch.meshgrid(x, y, indexing="ij")
         return torch.stack([xx, yy], dim=-1)
 
+    def cells_in(self, labels: BEVGrid) -> tuple[torch.Tensor, torch.Tensor]:
+        """Where this grid's cells lie in the arrays of a label grid ``labels`` of the same
+        axes: row indices (Hb,) and column indices (Wb,) into ``labels``' (rows, columns),
+        each the label cell holding this cell's centre (nearest-cell resampling). This grid
+        must be a window of whole label cells, its resolution a whole multiple of the
+        labels' (k label cells a cell: the one at k // 2 is taken); ValueError otherwise."""
+        r = labels.resolution
+        k, r0, c0 = (
+            self.resolution / r,
+            (self.x[0] - labels.x[0]) / r,
+            (labels.y[0] - self.y[0]) / r,
+        )
+        if any(abs(v - round(v)) > 1e-6 for v in (k, r0, c0)):
+            raise ValueError(
+                f"grid (x {list(self.x)}, y {list(self.y)}, {self.resolution} m) is not on whole "
+                f"cells of the label grid (x {list(labels.x)}, y {list(labels.y)}, {r} m)"
+            )
+        k, r0, c0 = round(k), round(r0), round(c0)
+        (Hb, Wb), (Hl, Wl) = self.shape, labels.shape
+        if r0 < 0 or c0 < 0 or r0 + k * Hb > Hl or c0 + k * Wb > Wl:
+            raise ValueError(
+                f"grid (x {list(self.x)}, y {list(self.y)}) is not inside the label grid "
+                f"(x {list(labels.x)}, y {list(labels.y)})"
+            )
+        return r0 + k * torch.arange(Hb) + k // 2, c0 + k * torch.arange(Wb) + k // 2
+
     def metric_to_index(self, xy: torch.Tensor) -> torch.Tensor:
         """Continuous (row, col) (..., 2) of metric (x, y) (..., 2); cell (i, j) centre -> (i, j)."""
         row = (xy[..., 0] - self.x[0]) / self.resolution - 0.5

@@ -32,7 +32,6 @@ PROFILES = ("smoke", "quick", "full")
 # What the matrix adds to a profile. quick: 200 steps per run (the quick profile trains 500)
 # so that the 33 runs fit 3 hours on a 2-core CPU (about 1.1 s per step at quick sizes).
 MATRIX_OVERRIDES = {"smoke": (), "quick": ("trainer.max_steps=200",), "full": ()}
-REAL_READERS = ("nuscenes", "vssim")  # the real datasets bevlab can read (data/ adapters)
 NAMES = {"nuscenes": "nuScenes", "kitti360": "KITTI-360", "vssim": "VS-Sim"}
 
 
@@ -44,8 +43,8 @@ class DataSource:
 
 
 def data_source(dataset: str, overrides: tuple[str, ...] = ()) -> DataSource:
-    """The real dataset when its root (``dataset.root``) is present and bevlab reads it,
-    otherwise its synthetic twin; the caption says which and why. ``synthetic_<name>``: a
+    """The real dataset when its root (``dataset.root``) is present, otherwise its
+    synthetic twin; the caption says which and why. ``synthetic_<name>``: a
     study of the synthetic world only (its recipes name their dataset)."""
     if dataset.startswith("synthetic_"):
         name = NAMES[dataset.removeprefix("synthetic_")]
@@ -55,14 +54,11 @@ def data_source(dataset: str, overrides: tuple[str, ...] = ()) -> DataSource:
     cfg = compose_train([f"dataset={dataset}", *overrides])
     root, name = Path(cfg.dataset.root), NAMES[dataset]
     twin = (f"dataset=synthetic_{dataset}",)
-    if root.is_dir() and dataset in REAL_READERS:
+    if root.is_dir():
         return DataSource(dataset, (), f"real {name} ({cfg.dataset.root})")
-    why = (
-        f"{name} is present at {cfg.dataset.root} but bevlab has no reader for it yet"
-        if root.is_dir()
-        else f"no {name} at {cfg.dataset.root}"
+    return DataSource(
+        dataset, twin, f"synthetic {name}-like world (no {name} at {cfg.dataset.root})"
     )
-    return DataSource(dataset, twin, f"synthetic {name}-like world ({why})")
 
 
 @dataclass

@@ -1,0 +1,360 @@
+"""KITTI-360 read in its native layout, with SkyEye's KITTI-360-BEV labels, S4C's PV
+pseudolabels and precomputed depth for RendBEV.
+
+Layout (formats.md, "KITTI-360"), ``<seq>`` = ``2013_05_28_drive_{nnnn}_sync``:
+
+    <root>/calibration/perspective.txt            P_rect_00 (K of the rectified cam0), S_rect_00
+    <root>/data_2d_raw/<seq>/image_00/data_rect/{frame:010d}.png     1408 x 376
+    <root>/data_poses/<seq>/cam0_to_world.txt     frame + 16 floats: rectified cam0 -> world
+    <labels_root>/metadata_ortho.bin              msgpack {"meta", "images": [{"id", "cat", ...}]}
+    <labels_root>/bev_msk/bev_ortho/<id>.png      per-image segment ids; class = cat[segment]
+    <labels_root>/split/{train,val}.txt           ids "<seq>;{frame:010d}"
+    <labels_root>/split/percentages/train_{p}.txt the labelled fractions (p = 0.1, 1, 10, 50, 100)
+    <pv_root>/<seq>/image_00/data_192x640/{frame:010d}.png   S4C: Cityscapes train ids
+    <root>/bevlab/depth/<source>/<seq>/{frame:010d}.png|.npy  z-depth, stated by meta.json
+
+Frames and conventions: SkyEye's BEV lives in the camera frame (x right, z forward); the
+BEV frame here is that frame with its axes renamed and its origin on the ground below the
+camera (BEV x = camera z, BEV y = -camera x, BEV z = camera_height - camera y), so
+``T_bev_cam`` is a fixed permutation plus the camera height (SkyEye: 1.55 m). A mask is
+stored sideways: rows run laterally (row 0 the leftmost, the rows centred on the camera),
+columns forward (column 0 at the camera); each cell is ``label_resolution`` m (SkyEye's
+orthographic label camera: 25 m / 336 px). Reading transposes it to bevlab's grid (row 0
+nearest, column 0 leftmost) and takes the cells of ``dataset.grid`` (a window of whole
+cells, at the same or a whole-multiple resolution: ``BEVGrid.cells_in``). Class ids are
+SkyEye's 8 train ids (road, sidewalk, building, terrain, person, two-wheeler, car,
+truck); 255 and anything else is ignored. A sequence is one drive's frames that have a
+pose, in frame order (frames without a pose, where the car stood still, are left out and
+counted); target offsets count those frames; times are frame / 10 s (10 Hz).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import torch
+from PIL import Image
+from torch.utils.data import Dataset
+
+from bevlab.data.depth_store import DepthStore
+from bevlab.data.encodings import read_png
+from bevlab.data.pv_labels import IGNORE, multiclass_lut, read_class_map
+from bevlab.data.synthetic import TargetConfig, load_or_skip, target_frames
+from bevlab.geometry import BEVGrid, scale_intrinsics
+from bevlab.world.schemes import CITYSCAPES_TRAIN_IDS, SKYEYE_CLASSES
+
+FPS = 10.0
+SKYEYE_RESOLUTION = 25.0 / 336.0  # m per mask pixel (SkyEye's bev_params: cam_z 25, f 336)
+PV_FORMATS = ("s4c", "generic")
+
+
+def frame_id(seq: str, frame: int) -> str:
+    """SkyEye's sample id, e.g. ``2013_05_28_drive_0000_sync;0000000123``."""
+    return f"{seq};{frame:010d}"
+
+
+def read_perspective(path: Path) -> tuple[torch.Tensor, tuple[int, int]]:
+    """K (3, 3) of the rectified cam0 (``P_rect_00``) and its image size (W, H) (``S_rect_00``)."""
+    try:
+        lines = dict(line.split(":", 1) for line in path.read_text().splitlines() if ":" in line)
+        P = torch.tensor([float(v) for v in lines["P_rect_00"].split()]).view(3, 4)
+        W, H = (round(float(v)) for v in lines["S_rect_00"].split())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: file is missing") from None
+    except (KeyError, ValueError, RuntimeError) as e:
+        raise ValueError(
+            f"{path}: expected lines 'P_rect_00: <12 floats>' and 'S_rect_00: <W> <H>' ({e})"
+        ) from None
+    return P[:, :3].clone(), (W, H)
+
+
+def read_cam0_to_world(path: Path) -> dict[int, torch.Tensor]:
+    """frame -> T_world_cam (4, 4) float64 of ``cam0_to_world.txt`` (frame + 16 floats a line)."""
+    poses = {}
+    try:
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if line.strip():
+                v = [float(x) for x in line.split()]
+                if len(v) != 17:
+                    raise ValueError(f"line {n}: {len(v)} numbers, expected frame + 16")
+                poses[int(v[0])] = torch.tensor(v[1:], dtype=torch.float64).view(4, 4)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: file is missing") from None
+    except ValueError as e:
+        raise ValueError(f"{path}: expected '<frame> <16 floats>' lines ({e})") from None
+    return poses
+
+
+def missing_dataset(root: Path, labels_root: Path) -> list[str]:
+    """The first missing paths of a KITTI-360 root and its KITTI-360-BEV labels."""
+    need = [
+        root / "calibration" / "perspective.txt",
+        root / "data_2d_raw",
+        root / "data_poses",
+        labels_root / "metadata_ortho.bin",
+        labels_root / "split" / "train.txt",
+        labels_root / "split" / "val.txt",
+    ]
+    return [str(p) for p in need if not p.exists()]
+
+
+class Kitti360Index:
+    """Calibration, poses and SkyEye's label metadata of a KITTI-360 root."""
+
+    def __init__(self, root: str | Path, labels_root: str | Path):
+        self.root, self.labels_root = Path(root), Path(labels_root)
+        missing = missing_dataset(self.root, self.labels_root)
+        if missing:
+            raise FileNotFoundError(
+                f"KITTI-360 not found at {self.root} (labels at {self.labels_root}): missing "
+                f"{missing[:4]}; download data_2d_raw (image_00), data_poses and calibration "
+                f"from cvlibs.net/datasets/kitti-360 and SkyEye's KITTI-360-BEV, set "
+                f"dataset.root (and dataset.labels_root), or use dataset=synthetic_kitti360"
+            )
+        self.K, self.size = read_perspective(self.root / "calibration" / "perspective.txt")
+        meta_path = self.labels_root / "metadata_ortho.bin"
+        try:
+            meta = msgpack.unpackb(meta_path.read_bytes(), raw=False, strict_map_key=False)
+            self.cat = {d["id"]: list(d["cat"]) for d in meta["images"]}
+        except (ValueError, KeyError, TypeError, msgpack.UnpackException) as e:
+            raise ValueError(
+                f"{meta_path}: expected SkyEye's msgpack metadata with 'images': "
+                f"[{{'id', 'cat', ...}}] ({type(e).__name__}: {e})"
+            ) from None
+        self._poses: dict[str, dict[int, torch.Tensor]] = {}
+
+    def poses(self, seq: str) -> dict[int, torch.Tensor]:
+        """frame -> T_world_cam of drive ``seq`` (read once)."""
+        if seq not in self._poses:
+            self._poses[seq] = read_cam0_to_world(
+                self.root / "data_poses" / seq / "cam0_to_world.txt"
+            )
+        return self._poses[seq]
+
+    def split(self, name: str) -> list[str]:
+        """Sample ids of SkyEye's ``split/<name>.txt``."""
+        path = self.labels_root / "split" / f"{name}.txt"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: missing (SkyEye's KITTI-360-BEV split files)")
+        return [line.strip() for line in path.read_text().splitlines() if line.strip()]
+
+    def image_path(self, seq: str, frame: int) -> Path:
+        return self.root / "data_2d_raw" / seq / "image_00" / "data_rect" / f"{frame:010d}.png"
+
+
+def labelled_ids(labels_root: Path, fraction: float) -> set[str]:
+    """SkyEye's labelled training samples for a label fraction (0.01 -> ``train_1.txt``)."""
+    pct = fraction * 100
+    name = f"{round(pct)}" if pct >= 1 else f"{pct:g}"
+    path = Path(labels_root) / "split" / "percentages" / f"train_{name}.txt"
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{path}: missing; ablation.label_fraction={fraction} reads SkyEye's split file "
+            f"for {name} % (SkyEye ships 0.1, 1, 10, 50, 100)"
+        )
+    return {line.strip() for line in path.read_text().splitlines() if line.strip()}
+
+
+def camera_to_bev(height: float) -> torch.Tensor:
+    """T_bev_cam (4, 4): camera (x right, y down, z forward) -> BEV (x forward, y left, z up),
+    origin on the ground ``height`` m below the camera."""
+    return torch.tensor(
+        [[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, height], [0, 0, 0, 1.0]]
+    )
+
+
+@dataclass
+class Kitti360Sequences(Dataset):
+    """Samples of one SkyEye split (batch keys as ``SyntheticSequences``; multiclass BEV
+    ids of ``class_names``). ``size`` is the (W, H) images are resized to, with K scaled;
+    depth and PV labels are resized (nearest) to it too."""
+
+    kitti: Kitti360Index
+    split: str
+    grid: BEVGrid
+    class_names: list[str] = field(default_factory=lambda: list(SKYEYE_CLASSES))
+    size: tuple[int, int] = (1408, 384)
+    targets: TargetConfig = field(default_factory=TargetConfig)
+    load_bev: bool = True
+    with_targets: bool = True
+    camera_height: float = 1.55
+    label_resolution: float = SKYEYE_RESOLUTION
+    depth_source: str = "metric3d"
+    pv_root: Path | None = None  # default <root>/bevlab/pv/<pv_source>
+    pv_source: str = "s4c"
+    pv_format: str = "s4c"
+    pv_to_bev: dict | None = None  # s4c: Cityscapes class -> BEV class (or null)
+    seed: int = 0
+    on_error: str = "stop"
+    target_images: bool = False
+
+    def __post_init__(self) -> None:
+        root = self.kitti.root
+        self.frames: dict[str, list[int]] = {}  # seq -> frames with a pose, in order
+        self.index: list[tuple[str, int]] = []
+        skipped = 0
+        for sid in self.kitti.split(self.split):
+            seq, frame = sid.split(";")
+            if seq not in self.frames:
+                self.frames[seq] = sorted(self.kitti.poses(seq))
+            position = {f: k for k, f in enumerate(self.frames[seq])}
+            if int(frame) in position:
+                self.index.append((seq, position[int(frame)]))
+            else:
+                skipped += 1
+        if skipped:
+            print(
+                f"KITTI-360 {self.split}: {skipped} of {skipped + len(self.index)} samples have "
+                f"no pose in data_poses/<seq>/cam0_to_world.txt and are left out"
+            )
+        if not self.index:
+            raise FileNotFoundError(
+                f"KITTI-360 at {root}: no sample of split '{self.split}' has a pose"
+            )
+        self._id_lut = self._skyeye_lut()
+        self._bev_T = camera_to_bev(self.camera_height)
+        if self.with_targets:
+            depth_dir = root / "bevlab" / "depth" / self.depth_source
+            if not depth_dir.is_dir():
+                raise FileNotFoundError(
+                    f"{depth_dir}: no precomputed depth for RendBEV (one file per frame, "
+                    f"<seq>/<frame>); python -m bevlab.data.prepare depth --dataset kitti360 "
+                    f"--root {root} --hub <Metric3D clone> --checkpoint <.pth> --name "
+                    f"{self.depth_source}"
+                )
+            self.depth = DepthStore(depth_dir)
+            self.pv_dir = Path(self.pv_root or root / "bevlab" / "pv" / self.pv_source)
+            self._pv_lut = self._pv_mapping()
+
+    def _skyeye_lut(self) -> torch.Tensor:
+        """(256,) long: SkyEye's BEV train id -> index into ``class_names`` (255 ignore)."""
+        lut = torch.full((256,), IGNORE, dtype=torch.long)
+        for i, name in enumerate(SKYEYE_CLASSES):
+            if name in self.class_names:
+                lut[i] = self.class_names.index(name)
+        return lut
+
+    def _pv_mapping(self) -> torch.Tensor:
+        if self.pv_format not in PV_FORMATS:
+            raise ValueError(
+                f"dataset.pv_format: expected one of {PV_FORMATS}, got '{self.pv_format}'"
+            )
+        if not self.pv_dir.is_dir():
+            raise FileNotFoundError(
+                f"{self.pv_dir}: no PV labels for RendBEV; expected "
+                + (
+                    "S4C's pseudolabels (<seq>/image_00/data_192x640/<frame>.png, Cityscapes "
+                    "train ids; set dataset.pv_root to where they are)"
+                    if self.pv_format == "s4c"
+                    else "<seq>/<frame>.png (uint8 ids) and classes.json"
+                )
+            )
+        if self.pv_format == "s4c":
+            return multiclass_lut(
+                CITYSCAPES_TRAIN_IDS, self.pv_to_bev or {}, self.class_names, "dataset.pv_to_bev"
+            )
+        classes, to_bev = read_class_map(self.pv_dir)
+        return multiclass_lut(classes, to_bev, self.class_names, str(self.pv_dir / "classes.json"))
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def select(self, refs: list[tuple[str, int]]) -> Kitti360Sequences:
+        """A view restricted to the reference frames ``refs`` ((seq, position) pairs)."""
+        sub = Kitti360Sequences.__new__(Kitti360Sequences)
+        sub.__dict__.update(self.__dict__)
+        sub.index = list(refs)
+        return sub
+
+    def sample_id(self, ref: tuple[str, int]) -> str:
+        seq, k = ref
+        return frame_id(seq, self.frames[seq][k])
+
+    def __getitem__(self, i: int) -> dict:
+        return load_or_skip(self._load, i, self.on_error)
+
+    def _image(self, seq: str, frame: int) -> torch.Tensor:
+        path = self.kitti.image_path(seq, frame)
+        try:
+            with Image.open(path) as im:
+                rgb = np.array(im.convert("RGB").resize(self.size, Image.BILINEAR))
+        except FileNotFoundError:
+            raise FileNotFoundError(f"{path}: file is missing") from None
+        except OSError as e:
+            raise OSError(f"{path}: unreadable or truncated image ({e})") from None
+        return torch.from_numpy(rgb).permute(2, 0, 1).float() / 255.0
+
+    def _pv(self, seq: str, frame: int) -> tuple[torch.Tensor, torch.Tensor]:
+        sub = "image_00/data_192x640/" if self.pv_format == "s4c" else ""
+        path = self.pv_dir / seq / f"{sub}{frame:010d}.png"
+        raw = read_png(path)
+        if raw.ndim != 2 or raw.dtype != np.uint8:
+            raise ValueError(
+                f"{path}: expected a single-channel uint8 id map, got {raw.dtype} {raw.shape}"
+            )
+        ids = np.array(Image.fromarray(raw).resize(self.size, Image.NEAREST))
+        bev = self._pv_lut[torch.from_numpy(ids).long()]
+        return bev, bev != IGNORE
+
+    def bev_labels(self, sid: str) -> torch.Tensor:
+        """BEV class ids (Hb, Wb) on ``grid`` (255 ignore) of SkyEye's mask for ``sid``."""
+        path = self.kitti.labels_root / "bev_msk" / "bev_ortho" / f"{sid}.png"
+        if sid not in self.kitti.cat:
+            raise ValueError(
+                f"{self.kitti.labels_root / 'metadata_ortho.bin'}: no entry for '{sid}'"
+            )
+        seg = torch.from_numpy(read_png(path).astype(np.int64))
+        if seg.ndim != 2:
+            raise ValueError(
+                f"{path}: expected a single-channel segment id map, got {tuple(seg.shape)}"
+            )
+        cat = torch.tensor(self.kitti.cat[sid] or [IGNORE], dtype=torch.long)
+        cat = torch.where((cat >= 0) & (cat < len(SKYEYE_CLASSES)), cat, IGNORE)
+        ids = torch.where(seg < len(cat), cat[seg.clamp(max=len(cat) - 1)], IGNORE)
+        ids = torch.where(ids == IGNORE, IGNORE, self._id_lut[ids.clamp(max=255)])
+        rows, cols = seg.shape  # lateral, forward
+        r = self.label_resolution
+        masks = BEVGrid(x=(0.0, cols * r), y=(rows * r / 2, -rows * r / 2), resolution=r)
+        try:
+            i, j = self.grid.cells_in(masks)
+        except ValueError as e:
+            raise ValueError(f"{path}: dataset.grid does not fit the mask ({e})") from None
+        return ids.T[i][:, j]
+
+    def _load(self, i: int) -> dict:
+        seq, k = self.index[i]
+        frames = self.frames[seq]
+        f = frames[k]
+        W, H = self.size
+        K = scale_intrinsics(self.kitti.K, W / self.kitti.size[0], H / self.kitti.size[1])
+        out = {
+            "image": self._image(seq, f),
+            "K": K,
+            "T_bev_cam": self._bev_T.clone(),
+            "meta": {"seq_id": seq, "frame": f, "id": frame_id(seq, f)},
+        }
+        if self.with_targets:
+            poses = self.kitti.poses(seq)
+            T_world = torch.stack([poses[g] for g in frames])  # float64: world coordinates are km
+            T_world = (torch.linalg.inv(T_world[k]) @ T_world).float()  # relative to frame k
+            tgt = [min(max(k + o, 0), len(frames) - 1) for o in self.targets.offsets]
+
+            def depth_of(n: int) -> torch.Tensor:
+                return self.depth.read(f"{seq}/{frames[n]:010d}", self.size)
+
+            def pv_of(n: int) -> tuple[torch.Tensor, torch.Tensor]:
+                return self._pv(seq, frames[n])
+
+            g = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
+            times = torch.tensor(frames, dtype=torch.float64) / FPS
+            image_of = (lambda n: self._image(seq, frames[n])) if self.target_images else None
+            out.update(
+                target_frames(self.targets, T_world, k, tgt, K, depth_of, pv_of, g, times, image_of)
+            )
+        if self.load_bev:
+            ids = self.bev_labels(frame_id(seq, f))
+            out.update(bev_target=ids, bev_valid=ids != IGNORE)
+        return out
