@@ -66,6 +66,15 @@ def missing_dataset(root: Path, version: str, channel: str = "CAM_FRONT") -> lis
     return [str(p) for p in need if not p.exists()]
 
 
+def read_table(root: Path, version: str, name: str) -> list[dict]:
+    """The rows of ``<root>/<version>/<name>.json``."""
+    path = Path(root) / version / f"{name}.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{path}: unreadable nuScenes table ({e})") from None
+
+
 @dataclass
 class Frame:
     token: str
@@ -91,7 +100,7 @@ class NuScenesIndex:
                 f"download it from nuscenes.org and set dataset.root, or use "
                 f"dataset=synthetic_nuscenes"
             )
-        t = {n: self._table(n) for n in TABLES}
+        t = {n: read_table(self.root, version, n) for n in TABLES}
         sensors = {s["token"] for s in t["sensor"] if s["channel"] == channel}
         calib = {c["token"]: c for c in t["calibrated_sensor"] if c["sensor_token"] in sensors}
         ego = {e["token"]: e for e in t["ego_pose"]}
@@ -105,13 +114,6 @@ class NuScenesIndex:
         for name, sds in sorted(by_scene.items()):
             sds.sort(key=lambda sd: sd["timestamp"])
             self.scenes[name] = [self._frame(sd, calib, ego) for sd in sds]
-
-    def _table(self, name: str) -> list[dict]:
-        path = self.root / self.version / f"{name}.json"
-        try:
-            return json.loads(path.read_text())
-        except (OSError, ValueError) as e:
-            raise ValueError(f"{path}: unreadable nuScenes table ({e})") from None
 
     @staticmethod
     def _frame(sd: dict, calib: dict, ego: dict) -> Frame:

@@ -8,23 +8,31 @@ Commands:
             resumable: frames already stored are skipped, so rerunning the same command
             continues.
 
-Not built yet: PON label generation (nuScenes BEV labels from the map expansion and the
-boxes). KITTI-360's BEV labels are SkyEye's KITTI-360-BEV and its PV pseudolabels S4C's,
-both read as downloaded.
+    nuscenes_labels
+            PON's BEV labels of every CAM_FRONT keyframe of a nuScenes root from the map
+            expansion, the boxes and the LiDAR (``bevlab.data.pon_labels``), into
+            ``<root>/bevlab/pon_labels/`` (``--out``); ``--workers`` processes, a progress
+            bar, resumable (labels already written are skipped).
+
+KITTI-360's BEV labels are SkyEye's KITTI-360-BEV and its PV pseudolabels S4C's, both read
+as downloaded.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
 from rich.progress import Progress
 
 from bevlab.data.depth_store import FORMATS, DepthStore
+from bevlab.data.encodings import write_png
 from bevlab.data.kitti360 import read_cam0_to_world, read_perspective
 from bevlab.data.nuscenes import NuScenesIndex, missing_dataset
+from bevlab.data.pon_labels import LabelJob, label_jobs, make_labels, map_layers, map_path
 from bevlab.data.prepare_depth import load_metric3d, predict_depth, read_rgb
 
 
@@ -99,6 +107,42 @@ def depth(a: argparse.Namespace) -> int:
     return 0
 
 
+_LAYERS: dict = {}  # location -> map layers, per worker process
+
+
+def _label_one(root: Path, out: Path, job: LabelJob) -> str:
+    if job.location not in _LAYERS:
+        _LAYERS[job.location] = map_layers(root, job.location)
+    write_png(out / f"{job.token}.png", make_labels(job, _LAYERS[job.location]))
+    return job.token
+
+
+def nuscenes_labels(a: argparse.Namespace) -> int:
+    root = Path(a.root)
+    missing = missing_dataset(root, a.version)
+    if missing:
+        raise SystemExit(f"nuScenes not found at {root}: missing {missing[:4]}")
+    out = Path(a.out) if a.out else root / "bevlab" / "pon_labels"
+    jobs = label_jobs(root, a.version)
+    for loc in sorted({j.location for j in jobs}):
+        map_path(root, loc)  # every map is there before any work
+    todo = [j for j in jobs if not (out / f"{j.token}.png").is_file()]
+    print(f"{len(jobs)} CAM_FRONT keyframes, {len(jobs) - len(todo)} already in {out}")
+    with Progress() as bar:
+        task = bar.add_task("labels", total=len(todo))
+        if a.workers <= 1:
+            for j in todo:
+                _label_one(root, out, j)
+                bar.advance(task)
+        else:
+            with ProcessPoolExecutor(a.workers) as pool:
+                for f in as_completed([pool.submit(_label_one, root, out, j) for j in todo]):
+                    f.result()
+                    bar.advance(task)
+    print(json.dumps({"written": len(todo), "folder": str(out)}))
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m bevlab.data.prepare", description=__doc__.split("\n")[0]
@@ -125,8 +169,13 @@ def main(argv=None) -> int:
     )
     d.add_argument("--format", default="npy_float16", choices=FORMATS)
     d.add_argument("--scale", type=float, default=256.0, help="value per metre (png_uint16 only)")
+    n = sub.add_parser("nuscenes_labels", help="PON's BEV labels of every CAM_FRONT keyframe")
+    n.add_argument("--root", required=True, help="nuScenes root (v1.0-*/, samples/, maps/)")
+    n.add_argument("--version", default="v1.0-trainval")
+    n.add_argument("--out", default=None, help="default <root>/bevlab/pon_labels")
+    n.add_argument("--workers", type=int, default=2, help="processes")
     a = p.parse_args(argv)
-    return depth(a)
+    return depth(a) if a.command == "depth" else nuscenes_labels(a)
 
 
 if __name__ == "__main__":
