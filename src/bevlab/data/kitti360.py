@@ -256,7 +256,7 @@ class Kitti360Sequences(Dataset):
             return multiclass_lut(
                 CITYSCAPES_TRAIN_IDS, self.pv_to_bev or {}, self.class_names, "dataset.pv_to_bev"
             )
-        classes, to_bev = read_class_map(self.pv_dir)
+        classes, to_bev = read_class_map(self.pv_dir / "classes.json")
         return multiclass_lut(classes, to_bev, self.class_names, str(self.pv_dir / "classes.json"))
 
     def __len__(self) -> int:

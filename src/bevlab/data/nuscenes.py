@@ -185,9 +185,9 @@ class NuScenesSequences(Dataset):
                         f"sample_data token); {how}"
                     )
             self.depth = DepthStore(self.depth_dir)
-            classes, to_bev = read_class_map(self.pv_dir)
-            where = str(self.pv_dir / "classes.json")
-            self._lut, self._pv_ok = multilabel_lut(classes, to_bev, PON_CLASSES, where)
+            where = self.pv_dir / "classes.json"
+            classes, to_bev = read_class_map(where)
+            self._lut, self._pv_ok = multilabel_lut(classes, to_bev, PON_CLASSES, str(where))
 
     def __len__(self) -> int:
         return len(self.index)

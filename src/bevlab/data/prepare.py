@@ -14,6 +14,10 @@ Commands:
             ``<root>/bevlab/pon_labels/`` (``--out``); ``--workers`` processes, a progress
             bar, resumable (labels already written are skipped).
 
+    pv      Import a folder of PV (pseudo)label PNGs with a class map into
+            ``<root>/bevlab/pv/<name>/`` (``bevlab.data.prepare_pv``), checked frame by
+            frame; resumable; frames without a label are listed (exit 1).
+
 KITTI-360's BEV labels are SkyEye's KITTI-360-BEV and its PV pseudolabels S4C's, both read
 as downloaded.
 """
@@ -31,9 +35,11 @@ from rich.progress import Progress
 from bevlab.data.depth_store import FORMATS, DepthStore
 from bevlab.data.encodings import write_png
 from bevlab.data.kitti360 import read_cam0_to_world, read_perspective
-from bevlab.data.nuscenes import NuScenesIndex, missing_dataset
+from bevlab.data.nuscenes import PON_CLASSES, NuScenesIndex, missing_dataset
 from bevlab.data.pon_labels import LabelJob, label_jobs, make_labels, map_layers, map_path
 from bevlab.data.prepare_depth import load_metric3d, predict_depth, read_rgb
+from bevlab.data.prepare_pv import PVFrame, check_class_map, import_pv
+from bevlab.world.schemes import SKYEYE_CLASSES
 
 
 @dataclass
@@ -143,6 +149,25 @@ def nuscenes_labels(a: argparse.Namespace) -> int:
     return 0
 
 
+def pv(a: argparse.Namespace) -> int:
+    root = Path(a.root)
+    frames = nuscenes_frames(root, a.version) if a.dataset == "nuscenes" else kitti360_frames(root)
+    bev = list(PON_CLASSES) if a.dataset == "nuscenes" else list(SKYEYE_CLASSES)
+    class_map = check_class_map(Path(a.classes), bev, multilabel=a.dataset == "nuscenes")
+    wanted = [PVFrame(f.image.stem if a.dataset == "nuscenes" else f.key, f.key) for f in frames]
+    dest = root / "bevlab" / "pv" / a.name
+    done, missing = import_pv(wanted, Path(a.source), dest, class_map, a.dataset)
+    print(
+        json.dumps(
+            {"frames": len(wanted), "imported": done, "missing": len(missing), "folder": str(dest)}
+        )
+    )
+    if missing:
+        print(f"no label in {a.source} for {len(missing)} frame(s), e.g. {missing[:4]}")
+        return 1
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m bevlab.data.prepare", description=__doc__.split("\n")[0]
@@ -174,8 +199,17 @@ def main(argv=None) -> int:
     n.add_argument("--version", default="v1.0-trainval")
     n.add_argument("--out", default=None, help="default <root>/bevlab/pon_labels")
     n.add_argument("--workers", type=int, default=2, help="processes")
+    v = sub.add_parser("pv", help="import PV (pseudo)label PNGs with a class map")
+    v.add_argument("--dataset", default="nuscenes", choices=("nuscenes", "kitti360"))
+    v.add_argument("--root", required=True, help="dataset root")
+    v.add_argument("--version", default="v1.0-trainval", help="nuScenes version")
+    v.add_argument("--from", dest="source", required=True, help="folder of label PNGs")
+    v.add_argument(
+        "--classes", required=True, help='class map: {"classes": [...], "to_bev": {...}}'
+    )
+    v.add_argument("--name", default="pseudo", help="the PV source name (dataset.pv_source)")
     a = p.parse_args(argv)
-    return depth(a) if a.command == "depth" else nuscenes_labels(a)
+    return {"depth": depth, "nuscenes_labels": nuscenes_labels, "pv": pv}[a.command](a)
 
 
 if __name__ == "__main__":

@@ -8,8 +8,10 @@ map says which BEV class(es) each PV class is. Two ways to state it:
 - a known scheme and a mapping in the dataset config (S4C's Cityscapes train ids on
   KITTI-360: ``dataset.pv_to_bev``).
 
-PV classes without a BEV class (sky, vegetation, poles...) are ignored: their pixels are
-not supervised, as their 3D points are not at the height of the BEV class below them.
+A PV class without a BEV class (sky, vegetation, poles...) is, in a multiclass set,
+ignored (its 3D points are not at the height of the BEV class below them); in a
+multilabel set, a valid label of none of the classes (negative for all), as PON's nuScenes
+classes do not cover the ground everywhere.
 """
 
 from __future__ import annotations
@@ -23,9 +25,10 @@ import torch
 IGNORE = 255
 
 
-def read_class_map(folder: Path) -> tuple[list[str], dict[str, list[str]]]:
-    """(PV classes in id order, PV class -> BEV classes) of ``<folder>/classes.json``."""
-    path = Path(folder) / "classes.json"
+def read_class_map(path: Path) -> tuple[list[str], dict[str, list[str]]]:
+    """(PV classes in id order, PV class -> BEV classes) of a class map file (a PV folder's
+    ``classes.json``)."""
+    path = Path(path)
     try:
         spec = json.loads(path.read_text())
         classes, to_bev = list(spec["classes"]), dict(spec["to_bev"])
