@@ -21,3 +21,13 @@ def test_resuming_a_run_of_another_config_is_refused(tmp_path):
         check_same_run(
             OmegaConf.create({"model": {"z_bins": 4}, "data": {"num_workers": 2}, "seed": 0}), saved
         )
+
+
+def test_real_datasets_read_the_depth_of_the_ablations_model():
+    from bevlab.sweep.trial import compose_train
+
+    for dataset in ("nuscenes", "kitti360"):
+        base = compose_train([f"dataset={dataset}"])
+        small = compose_train(["+experiment=depth_small", f"dataset={dataset}"])
+        assert base.dataset.depth_source == "metric3d_giant2"
+        assert small.dataset.depth_source == "metric3d_small"

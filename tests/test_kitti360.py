@@ -77,6 +77,15 @@ def test_sample_image_K_poses_depth_and_pv(kitti_root):
     assert torch.allclose(s["T_bev_cam"][2, 3], torch.tensor(1.55))
 
 
+def test_pv_ground_truth_reads_kitti360_semantics(kitti_root):
+    targets = TargetConfig(offsets=(0,), pv_source="gt")
+    s = _ds(kitti_root, targets=targets, pv_to_bev={"road": "road"}, size=(W, H))[0]
+    sem, ok = s["tgt_semantics"][0], s["tgt_valid"][0]
+    assert not ok[: H // 3].any() and ok[H // 3 :].all()  # sky ignored
+    road, building = SKYEYE_CLASSES.index("road"), SKYEYE_CLASSES.index("building")
+    assert (sem[H // 3 :, : W // 2] == road).all() and (sem[H // 3 :, W // 2 :] == building).all()
+
+
 def test_bev_mask_is_transposed_to_bevlab_grid(kitti_root):
     ds = _ds(kitti_root, with_targets=False)
     s = ds[0]

@@ -81,6 +81,11 @@ def test_missing_dataset_names_root_and_what_is_missing(tmp_path):
         NuScenesIndex(tmp_path, "v1.0-trainval")
 
 
+def test_pv_ground_truth_is_refused(nusc_root):
+    with pytest.raises(ValueError, match=r"pv_source=gt: nuScenes has no perspective-view"):
+        _ds(nusc_root, targets=TargetConfig(pv_source="gt"))
+
+
 def test_missing_depth_names_the_folder(nusc_root, tmp_path):
     import shutil
 

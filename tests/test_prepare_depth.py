@@ -31,6 +31,9 @@ class Net(torch.nn.Module):
 
 def metric3d_vit_small(pretrain=False, **kwargs):
     return Net()
+
+
+metric3d_vit_giant2 = metric3d_vit_small
 '''
 
 
@@ -66,7 +69,7 @@ def test_every_frame_gets_metric_depth_by_the_canonical_focal_rule(setup):
     root, hub, ckpt = setup
     assert main(_args(root, hub, ckpt)) == 0
     store = DepthStore(root / "bevlab" / "depth" / "m3d_test")
-    assert store.format == "npy_float16" and store.meta["model"] == "metric3d_vit_small"
+    assert store.format == "npy_float16" and store.meta["model"] == "metric3d_vit_giant2"
     frames = [f for fs in NuScenesIndex(root, "v1.0-mini").scenes.values() for f in fs]
     s = min(INPUT_HW[0] / H, INPUT_HW[1] / W)
     expected = 10.0 * FX * s / CANONICAL_FOCAL  # 5 x w=2 at fx_scaled / 1000
@@ -85,7 +88,7 @@ def test_checkpoint_without_the_models_weights_is_refused(setup, tmp_path):
     torch.save({"model_state_dict": {}}, bad)
     with pytest.raises(
         ValueError,
-        match=r"empty.pth: 1 weights of metric3d_vit_small are not in the checkpoint.*'w'",
+        match=r"empty.pth: 1 weights of metric3d_vit_giant2 are not in the checkpoint.*'w'",
     ):
         main(_args(root, hub, bad))
 

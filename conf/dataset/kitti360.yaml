@@ -13,7 +13,10 @@ image_size: [1408, 384]          # (W, H) the thesis' input size (SkyEye's front
 camera_height: 1.55              # m above the ground (SkyEye's extrinsics)
 label_resolution: 0.07440476190476191  # m per mask pixel (25 m / 336 px)
 fraction_rule: skyeye            # labelled fraction: SkyEye's split/percentages/train_<p>.txt
-depth_source: metric3d           # <root>/bevlab/depth/<source>/<seq>/<frame>.png|.npy
+depth_sources:                   # <root>/bevlab/depth/<source>/<seq>/<frame>.png|.npy per
+  large: metric3d_giant2         # depth model of the ablation (dataset.world.depth_model)
+  small: metric3d_small
+depth_source: ${dataset.depth_sources.${dataset.world.depth_model}}
 pv_source: s4c                   # <pv_root>, default <root>/bevlab/pv/<source>/
 pv_root: null
 pv_format: s4c                   # s4c: <seq>/image_00/data_192x640/<frame>.png, Cityscapes

@@ -9,7 +9,10 @@ root: ${paths.data_dir}/nuscenes
 version: v1.0-trainval           # or v1.0-mini
 labels_root: null                # PON labels; null: <root>/bevlab/pon_labels
 image_size: [896, 448]           # (W, H) the thesis' input size; K is scaled with it
-depth_source: metric3d           # <root>/bevlab/depth/<source>/
+depth_sources:                   # <root>/bevlab/depth/<source>/ per depth model of the
+  large: metric3d_giant2         # ablation (dataset.world.depth_model): the thesis' Giant
+  small: metric3d_small          # model, and the Small one of its depth ablation
+depth_source: ${dataset.depth_sources.${dataset.world.depth_model}}
 pv_source: pseudo                # <root>/bevlab/pv/<source>/
 grid:                            # PON: x forward 1..50 m, y 25 m left .. 25 m right
   x: [1.0, 50.0]

@@ -185,7 +185,7 @@ class NuScenesDataModule(BEVDataModule):
         version: str = "v1.0-trainval",
         labels_root: str | None = None,
         size: tuple[int, int] = (896, 448),
-        depth_source: str = "metric3d",
+        depth_source: str = "metric3d_giant2",
         pv_source: str = "pseudo",
         **kwargs,
     ):
@@ -235,7 +235,7 @@ class Kitti360DataModule(BEVDataModule):
         size: tuple[int, int] = (1408, 384),
         camera_height: float = 1.55,
         label_resolution: float = 25.0 / 336.0,
-        depth_source: str = "metric3d",
+        depth_source: str = "metric3d_giant2",
         pv_root: str | None = None,
         pv_source: str = "s4c",
         pv_format: str = "s4c",

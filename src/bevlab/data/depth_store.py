@@ -1,6 +1,6 @@
 """Precomputed z-depth of a dataset, one file per frame, described by its ``meta.json``.
 
-A depth folder (e.g. ``<nuScenes root>/bevlab/depth/metric3d/``) holds
+A depth folder (e.g. ``<nuScenes root>/bevlab/depth/metric3d_giant2/``) holds
 ``<frame key>.png`` or ``<frame key>.npy`` and a ``meta.json`` that says how to read them;
 the reader never guesses from the files (formats.md, "Metric3D v2 depth"):
 

@@ -11,6 +11,9 @@ Layout (formats.md, "KITTI-360"), ``<seq>`` = ``2013_05_28_drive_{nnnn}_sync``:
     <labels_root>/split/{train,val}.txt           ids "<seq>;{frame:010d}"
     <labels_root>/split/percentages/train_{p}.txt the labelled fractions (p = 0.1, 1, 10, 50, 100)
     <pv_root>/<seq>/image_00/data_192x640/{frame:010d}.png   S4C: Cityscapes train ids
+    <root>/data_2d_semantics/train/<seq>/image_00/semantic/{frame:010d}.png   KITTI-360's
+                                                  PV ground truth (label ids), for
+                                                  ``ablation.targets.pv_source=gt``
     <root>/bevlab/depth/<source>/<seq>/{frame:010d}.png|.npy  z-depth, stated by meta.json
 
 Frames and conventions: SkyEye's BEV lives in the camera frame (x right, z forward); the
@@ -46,6 +49,17 @@ from bevlab.data.synthetic import TargetConfig, load_or_skip, target_frames
 from bevlab.geometry import BEVGrid, scale_intrinsics
 from bevlab.world.schemes import CITYSCAPES_TRAIN_IDS, SKYEYE_CLASSES
 
+# KITTI-360's label ids (kitti360Scripts' labels.py, 'id' column), names as Cityscapes'
+KITTI360_LABEL_IDS = (
+    "unlabeled", "ego_vehicle", "rectification_border", "out_of_roi", "static", "dynamic",
+    "ground", "road", "sidewalk", "parking", "rail_track", "building", "wall", "fence",
+    "guard_rail", "bridge", "tunnel", "pole", "polegroup", "traffic_light", "traffic_sign",
+    "vegetation", "terrain", "sky", "person", "rider", "car", "truck", "bus", "caravan",
+    "trailer", "train", "motorcycle", "bicycle", "garage", "gate", "stop", "smallpole", "lamp",
+    "trash_bin", "vending_machine", "box", "unknown_construction", "unknown_vehicle",
+    "unknown_object",
+)  # fmt: skip
+SKYEYE_EXTRA_TO_BEV = {"garage": "building", "gate": "building"}  # beyond Cityscapes' names
 FPS = 10.0
 SKYEYE_RESOLUTION = 25.0 / 336.0  # m per mask pixel (SkyEye's bev_params: cam_z 25, f 336)
 PV_FORMATS = ("s4c", "generic")
@@ -182,7 +196,7 @@ class Kitti360Sequences(Dataset):
     with_targets: bool = True
     camera_height: float = 1.55
     label_resolution: float = SKYEYE_RESOLUTION
-    depth_source: str = "metric3d"
+    depth_source: str = "metric3d_giant2"
     pv_root: Path | None = None  # default <root>/bevlab/pv/<pv_source>
     pv_source: str = "s4c"
     pv_format: str = "s4c"
@@ -242,7 +256,7 @@ class Kitti360Sequences(Dataset):
             raise ValueError(
                 f"dataset.pv_format: expected one of {PV_FORMATS}, got '{self.pv_format}'"
             )
-        if not self.pv_dir.is_dir():
+        if not self.pv_dir.is_dir() and self.targets.pv_source != "gt":
             raise FileNotFoundError(
                 f"{self.pv_dir}: no PV labels for RendBEV; expected "
                 + (
@@ -252,6 +266,9 @@ class Kitti360Sequences(Dataset):
                     else "<seq>/<frame>.png (uint8 ids) and classes.json"
                 )
             )
+        if self.targets.pv_source == "gt":
+            to_bev = {**(self.pv_to_bev or {}), **SKYEYE_EXTRA_TO_BEV}
+            return multiclass_lut(KITTI360_LABEL_IDS, to_bev, self.class_names, "dataset.pv_to_bev")
         if self.pv_format == "s4c":
             return multiclass_lut(
                 CITYSCAPES_TRAIN_IDS, self.pv_to_bev or {}, self.class_names, "dataset.pv_to_bev"
@@ -288,8 +305,13 @@ class Kitti360Sequences(Dataset):
         return torch.from_numpy(rgb).permute(2, 0, 1).float() / 255.0
 
     def _pv(self, seq: str, frame: int) -> tuple[torch.Tensor, torch.Tensor]:
-        sub = "image_00/data_192x640/" if self.pv_format == "s4c" else ""
-        path = self.pv_dir / seq / f"{sub}{frame:010d}.png"
+        if self.targets.pv_source == "gt":
+            folder = self.kitti.root / "data_2d_semantics" / "train" / seq / "image_00" / "semantic"
+        else:
+            folder = (
+                self.pv_dir / seq / ("image_00/data_192x640" if self.pv_format == "s4c" else "")
+            )
+        path = folder / f"{frame:010d}.png"
         raw = read_png(path)
         if raw.ndim != 2 or raw.dtype != np.uint8:
             raise ValueError(

@@ -144,7 +144,7 @@ class NuScenesSequences(Dataset):
     targets: TargetConfig = field(default_factory=TargetConfig)
     load_bev: bool = True
     with_targets: bool = True
-    depth_source: str = "metric3d"
+    depth_source: str = "metric3d_giant2"
     pv_source: str = "pseudo"
     seed: int = 0
     on_error: str = "stop"
@@ -169,6 +169,11 @@ class NuScenesSequences(Dataset):
         bevlab = self.nusc.root / "bevlab"
         self.depth_dir = bevlab / "depth" / self.depth_source
         self.pv_dir = bevlab / "pv" / self.pv_source
+        if self.with_targets and self.targets.pv_source == "gt":
+            raise ValueError(
+                "ablation.targets.pv_source=gt: nuScenes has no perspective-view semantic "
+                "ground truth; use pseudo (dataset.pv_source names the labels)"
+            )
         if self.with_targets:
             for d, what in ((self.depth_dir, "depth"), (self.pv_dir, "PV labels")):
                 if not d.is_dir():

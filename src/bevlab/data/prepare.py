@@ -28,6 +28,7 @@ import argparse
 import json
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
+from multiprocessing import get_context
 from pathlib import Path
 
 from rich.progress import Progress
@@ -79,6 +80,7 @@ def kitti360_frames(root: Path) -> list[DepthFrame]:
 
 def depth(a: argparse.Namespace) -> int:
     root = Path(a.root)
+    a.name = a.name or "metric3d_" + a.model.removeprefix("metric3d_vit_")
     frames = nuscenes_frames(root, a.version) if a.dataset == "nuscenes" else kitti360_frames(root)
     folder = root / "bevlab" / "depth" / a.name
     provenance = {"model": a.model, "checkpoint": Path(a.checkpoint).name}
@@ -141,7 +143,8 @@ def nuscenes_labels(a: argparse.Namespace) -> int:
                 _label_one(root, out, j)
                 bar.advance(task)
         else:
-            with ProcessPoolExecutor(a.workers) as pool:
+            # spawn, not fork: a fork of a process whose torch thread pools run can deadlock
+            with ProcessPoolExecutor(a.workers, mp_context=get_context("spawn")) as pool:
                 for f in as_completed([pool.submit(_label_one, root, out, j) for j in todo]):
                     f.result()
                     bar.advance(task)
@@ -186,11 +189,15 @@ def main(argv=None) -> int:
     d.add_argument("--checkpoint", required=True, help="local Metric3D checkpoint (.pth)")
     d.add_argument(
         "--model",
-        default="metric3d_vit_small",
-        help="hubconf entry (metric3d_vit_small|large|giant2)",
+        default="metric3d_vit_giant2",
+        help="hubconf entry (metric3d_vit_small|large|giant2; the thesis: giant2, small in "
+        "its depth ablation)",
     )
     d.add_argument(
-        "--name", default="metric3d", help="the depth source name (dataset.depth_source)"
+        "--name",
+        default=None,
+        help="the depth source name (dataset.depth_source); default metric3d_<size>, e.g. "
+        "metric3d_giant2",
     )
     d.add_argument("--format", default="npy_float16", choices=FORMATS)
     d.add_argument("--scale", type=float, default=256.0, help="value per metre (png_uint16 only)")
