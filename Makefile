@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
-	$(PY) -m pip install --quiet --no-deps 'nuscenes-devkit==1.2.0'  # tests read our fixture with it
+	$(PY) -m pip install --quiet --no-deps 'nuscenes-devkit==1.2.0' 'kitti360scripts==1.0.0'  # tests read our fixtures with them
 	@touch $(STAMP)
 
 train: $(STAMP)

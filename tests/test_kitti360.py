@@ -10,7 +10,12 @@ import pytest
 import torch
 
 from bevlab.data.datamodule import Kitti360DataModule
-from bevlab.data.kitti360 import Kitti360Index, Kitti360Sequences, read_perspective
+from bevlab.data.kitti360 import (
+    Kitti360Index,
+    Kitti360Sequences,
+    read_cam0_to_world,
+    read_perspective,
+)
 from bevlab.data.synthetic import TargetConfig
 from bevlab.geometry import BEVGrid
 from bevlab.world.schemes import SKYEYE_CLASSES
@@ -50,6 +55,27 @@ def test_perspective_gives_K_and_size(kitti_root):
     K, size = read_perspective(kitti_root / "calibration" / "perspective.txt")
     assert size == (W, H)
     assert torch.allclose(K, torch.tensor([[FX, 0, CX], [0, FX, CY], [0, 0, 1]]), atol=1e-4)
+
+
+def test_the_official_tools_read_the_fixture(kitti_root):
+    import numpy as np
+
+    project = pytest.importorskip(
+        "kitti360scripts.helpers.project", reason="kitti360scripts missing"
+    )
+    umsgpack = pytest.importorskip("umsgpack", reason="u-msgpack-python missing")
+    seq = "2013_05_28_drive_0000_sync"
+    cam = project.CameraPerspective(str(kitti_root), seq=seq, cam_id=0)
+    K, size = read_perspective(kitti_root / "calibration" / "perspective.txt")
+    assert np.allclose(cam.K[:, :3], K.numpy(), atol=1e-5) and (cam.width, cam.height) == size
+    ours = read_cam0_to_world(kitti_root / "data_poses" / seq / "cam0_to_world.txt")
+    assert sorted(ours) == sorted(int(f) for f in cam.frames)
+    for f, T in ours.items():  # the devkit's pose @ cam_to_pose @ inv(R_rect) = cam0_to_world
+        assert np.allclose(cam.cam2world[float(f)], T.numpy(), atol=1e-6), f
+    with open(kitti_root / "KITTI-360-BEV" / "metadata_ortho.bin", "rb") as fid:
+        meta = umsgpack.unpack(fid, encoding="utf-8")  # as SkyEye's dataset reads it
+    ids = {d["id"]: d["cat"] for d in meta["images"]}
+    assert ids == Kitti360Index(kitti_root, kitti_root / "KITTI-360-BEV").cat
 
 
 def test_frames_without_pose_are_counted_and_left_out(kitti_root, capsys):

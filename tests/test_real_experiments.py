@@ -17,16 +17,8 @@ from tests.helpers import smoke_config
 
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
 R = 25 / 336  # SkyEye's mask cells; the fixture runs on 8 x coarser cells
-VSSIM_VIEWS = [
-    "default",
-    "bottom",
-    "top_left",
-    "roll_p5",
-    "pitch_m10",
-    "pitch_m5",
-    "pitch_p5",
-    "pitch_p10",
-]
+VSSIM_VIEWS = [f"vssim_{v}" for v in ("default", "bottom", "top_left", "roll_p5", "pitch_m10",
+                                      "pitch_m5", "pitch_p5", "pitch_p10")]  # fmt: skip
 
 
 def _kind(name: str) -> str:
