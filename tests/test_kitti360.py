@@ -162,6 +162,31 @@ def test_missing_parts_are_named(kitti_root, tmp_path):
         FileNotFoundError, match=r"no PV labels.*S4C's pseudolabels.*dataset.pv_root"
     ):
         _ds(root)
+    shutil.copytree(kitti_root / "bevlab" / "pv", root / "bevlab" / "pv")
+    (
+        root
+        / "bevlab"
+        / "depth"
+        / "metric3d_giant2"
+        / "2013_05_28_drive_0000_sync"
+        / "0000000005.png"
+    ).unlink()
+    with pytest.raises(
+        FileNotFoundError,
+        match=r"depth in .*: 1 of 7 files missing .*0000000005.png.*prepare depth --dataset kitti360",
+    ):
+        _ds(root)
+    (
+        root
+        / "KITTI-360-BEV"
+        / "bev_msk"
+        / "bev_ortho"
+        / "2013_05_28_drive_0002_sync;0000000001.png"
+    ).unlink()
+    with pytest.raises(
+        FileNotFoundError, match=r"SkyEye's BEV labels in .*: 1 of 4 files missing .*0000000001.png"
+    ):
+        _ds(root, "val", with_targets=False)
     with pytest.raises(ValueError, match=r"dataset.pv_to_bev: PV classes \['cat'\] are not among"):
         _ds(kitti_root, pv_to_bev={"cat": "car"})
     with pytest.raises(

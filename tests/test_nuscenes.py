@@ -99,6 +99,32 @@ def test_missing_depth_names_the_folder(nusc_root, tmp_path):
         _ds(root)
 
 
+def test_partial_dataset_stops_with_what_is_missing_and_the_command(nusc_root, tmp_path):
+    import shutil
+
+    root = tmp_path / "n"
+    shutil.copytree(nusc_root, root)
+    (root / "bevlab" / "pon_labels" / "sd_cam_0_3.png").unlink()
+    with pytest.raises(
+        FileNotFoundError,
+        match=r"PON BEV labels in .*: 1 of 3 files missing \(e.g. \['.*sd_cam_0_3.png'\]\); "
+        r"python -m bevlab.data.prepare nuscenes_labels --root .* --version v1.0-mini$",
+    ):
+        _ds(root, with_targets=False)
+    (root / "bevlab" / "depth" / "metric3d_giant2" / "sd_cam_0_4.png").unlink()
+    with pytest.raises(
+        FileNotFoundError,
+        match=r"depth in .*metric3d_giant2: 1 of 7 files missing .*sd_cam_0_4.png.*prepare depth "
+        r"--root .* --name metric3d_giant2",
+    ):
+        _ds(root, load_bev=False, targets=TargetConfig(offsets=(-1, 0, 1)))
+    shutil.rmtree(root / "bevlab" / "pv")
+    with pytest.raises(
+        FileNotFoundError, match=r"no precomputed pv for RendBEV.*prepare pv --root"
+    ):
+        _ds(root, load_bev=False)
+
+
 def test_datamodule_splits(nusc_root):
     dm = NuScenesDataModule(
         str(nusc_root),

@@ -19,6 +19,17 @@ from bevlab.world.schemes import IGNORE, get_scheme
 from bevlab.world.writer import FOLDERS
 
 
+def require_files(what: str, paths: list[Path], how: str) -> None:
+    """Stop before any work when some of ``paths`` (what a dataset split needs) are
+    missing: one message with how many, the first few, and ``how`` to make them."""
+    missing = [p for p in paths if not p.exists()]
+    if missing:
+        raise FileNotFoundError(
+            f"{what}: {len(missing)} of {len(paths)} files missing (e.g. "
+            f"{[str(p) for p in missing[:4]]}); {how}"
+        )
+
+
 def check_sequence(seq_dir: Path) -> list[str]:
     """Problems of one sequence folder, each as ``<file>: <what is wrong>``."""
     meta_path = seq_dir / "meta.json"

@@ -42,6 +42,7 @@ import torch
 from PIL import Image
 from torch.utils.data import Dataset
 
+from bevlab.data.check import require_files
 from bevlab.data.depth_store import DepthStore
 from bevlab.data.encodings import read_png
 from bevlab.data.pv_labels import IGNORE, multiclass_lut, read_class_map
@@ -230,6 +231,12 @@ class Kitti360Sequences(Dataset):
             )
         self._id_lut = self._skyeye_lut()
         self._bev_T = camera_to_bev(self.camera_height)
+        if self.load_bev:
+            require_files(
+                f"SkyEye's BEV labels in {self.kitti.labels_root / 'bev_msk' / 'bev_ortho'}",
+                [self._mask_path(self.sample_id(r)) for r in self.index],
+                "download KITTI-360-BEV (SkyEye) into dataset.labels_root",
+            )
         if self.with_targets:
             depth_dir = root / "bevlab" / "depth" / self.depth_source
             if not depth_dir.is_dir():
@@ -242,6 +249,32 @@ class Kitti360Sequences(Dataset):
             self.depth = DepthStore(depth_dir)
             self.pv_dir = Path(self.pv_root or root / "bevlab" / "pv" / self.pv_source)
             self._pv_lut = self._pv_mapping()
+            targets = sorted(self._target_frames())
+            require_files(
+                f"depth in {depth_dir}",
+                [self.depth.path(f"{s}/{f:010d}") for s, f in targets],
+                f"python -m bevlab.data.prepare depth --dataset kitti360 --root {root} --hub "
+                f"<Metric3D clone> --checkpoint <.pth> --name {self.depth_source}",
+            )
+            gt = self.targets.pv_source == "gt"
+            require_files(
+                "PV labels" + (" (KITTI-360's ground truth)" if gt else f" in {self.pv_dir}"),
+                [self._pv_path(s, f) for s, f in targets],
+                "KITTI-360's data_2d_semantics holds the training drives only"
+                if gt
+                else f"python -m bevlab.data.prepare pv --dataset kitti360 --root {root} --from "
+                f"<label PNGs> --classes <map.json> --name <name> (or dataset.pv_root)",
+            )
+
+    def _target_frames(self) -> set[tuple[str, int]]:
+        """(seq, frame) of every frame a sample renders into (clipped at the drive's ends)."""
+        out = set()
+        for seq, k in self.index:
+            frames = self.frames[seq]
+            out |= {
+                (seq, frames[min(max(k + o, 0), len(frames) - 1)]) for o in self.targets.offsets
+            }
+        return out
 
     def _skyeye_lut(self) -> torch.Tensor:
         """(256,) long: SkyEye's BEV train id -> index into ``class_names`` (255 ignore)."""
@@ -304,14 +337,20 @@ class Kitti360Sequences(Dataset):
             raise OSError(f"{path}: unreadable or truncated image ({e})") from None
         return torch.from_numpy(rgb).permute(2, 0, 1).float() / 255.0
 
-    def _pv(self, seq: str, frame: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def _pv_path(self, seq: str, frame: int) -> Path:
         if self.targets.pv_source == "gt":
             folder = self.kitti.root / "data_2d_semantics" / "train" / seq / "image_00" / "semantic"
         else:
             folder = (
                 self.pv_dir / seq / ("image_00/data_192x640" if self.pv_format == "s4c" else "")
             )
-        path = folder / f"{frame:010d}.png"
+        return folder / f"{frame:010d}.png"
+
+    def _mask_path(self, sid: str) -> Path:
+        return self.kitti.labels_root / "bev_msk" / "bev_ortho" / f"{sid}.png"
+
+    def _pv(self, seq: str, frame: int) -> tuple[torch.Tensor, torch.Tensor]:
+        path = self._pv_path(seq, frame)
         raw = read_png(path)
         if raw.ndim != 2 or raw.dtype != np.uint8:
             raise ValueError(
@@ -323,7 +362,7 @@ class Kitti360Sequences(Dataset):
 
     def bev_labels(self, sid: str) -> torch.Tensor:
         """BEV class ids (Hb, Wb) on ``grid`` (255 ignore) of SkyEye's mask for ``sid``."""
-        path = self.kitti.labels_root / "bev_msk" / "bev_ortho" / f"{sid}.png"
+        path = self._mask_path(sid)
         if sid not in self.kitti.cat:
             raise ValueError(
                 f"{self.kitti.labels_root / 'metadata_ortho.bin'}: no entry for '{sid}'"

@@ -36,6 +36,7 @@ import torch
 from PIL import Image
 from torch.utils.data import Dataset
 
+from bevlab.data.check import require_files
 from bevlab.data.depth_store import DepthStore
 from bevlab.data.encodings import decode_multilabel, read_png
 from bevlab.data.pv_labels import multilabel_lut, read_class_map
@@ -174,25 +175,49 @@ class NuScenesSequences(Dataset):
                 "ablation.targets.pv_source=gt: nuScenes has no perspective-view semantic "
                 "ground truth; use pseudo (dataset.pv_source names the labels)"
             )
+        prepare = f"python -m bevlab.data.prepare {{}} --root {self.nusc.root} --version {self.nusc.version}"
+        if self.load_bev:
+            out = "" if self.labels_root == bevlab / "pon_labels" else f" --out {self.labels_root}"
+            require_files(
+                f"PON BEV labels in {self.labels_root}",
+                [self.labels_root / f"{self.nusc.scenes[s][k].token}.png" for s, k in self.index],
+                prepare.format("nuscenes_labels") + out,
+            )
         if self.with_targets:
-            for d, what in ((self.depth_dir, "depth"), (self.pv_dir, "PV labels")):
+            for d, what, how in (
+                (self.depth_dir, "depth", " --hub <Metric3D clone> --checkpoint <.pth> --name "),
+                (self.pv_dir, "pv", " --from <label PNGs> --classes <map.json> --name "),
+            ):
                 if not d.is_dir():
-                    how = (
-                        f"python -m bevlab.data.prepare depth --root {self.nusc.root} "
-                        f"--version {self.nusc.version} --hub <Metric3D clone> --checkpoint "
-                        f"<.pth> --name {self.depth_source}"
-                        if what == "depth"
-                        else "see bevlab.data.nuscenes for the layout; their import "
-                        "command is not built yet"
-                    )
                     raise FileNotFoundError(
-                        f"{d}: no precomputed {what} for RendBEV (expected one file per "
-                        f"sample_data token); {how}"
+                        f"{d}: no precomputed {what} for RendBEV (one file per sample_data "
+                        f"token); {prepare.format(what)}{how}{d.name}"
                     )
             self.depth = DepthStore(self.depth_dir)
             where = self.pv_dir / "classes.json"
             classes, to_bev = read_class_map(where)
             self._lut, self._pv_ok = multilabel_lut(classes, to_bev, PON_CLASSES, str(where))
+            frames = {t.token for t in self._target_frames()}
+            require_files(
+                f"depth in {self.depth_dir}",
+                [self.depth.path(t) for t in sorted(frames)],
+                prepare.format("depth")
+                + f" --hub <Metric3D clone> --checkpoint <.pth> --name {self.depth_source}",
+            )
+            require_files(
+                f"PV labels in {self.pv_dir}",
+                [self.pv_dir / f"{t}.png" for t in sorted(frames)],
+                prepare.format("pv")
+                + f" --from <label PNGs> --classes <map.json> --name {self.pv_source}",
+            )
+
+    def _target_frames(self) -> list[Frame]:
+        """Every frame a sample renders into (its targets, clipped at the scene's ends)."""
+        out = []
+        for s, k in self.index:
+            frames = self.nusc.scenes[s]
+            out += [frames[min(max(k + o, 0), len(frames) - 1)] for o in self.targets.offsets]
+        return out
 
     def __len__(self) -> int:
         return len(self.index)
