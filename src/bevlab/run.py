@@ -357,6 +357,7 @@ def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict
     ckpt = cfg.get("pretrained_ckpt")
     field_ckpt = None  # a density stage's field, for the volumetric renderer of later stages
     metrics: dict = {}
+    done: dict = {}  # the metrics of the last stage that ran
     stage_dirs: dict[str, str] = {}  # written to stages.json: where each stage trained
     for name, overrides in cfg.stages.items():
         stage = stage_config(cfg, overrides)
@@ -381,12 +382,13 @@ def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict
             stage_dir = run_dir / name
             stage_dir.mkdir(parents=True, exist_ok=True)
             OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
-            final = train_stage(stage, stage_dir, callbacks)
-            metrics.update(stage_metrics(name, final))
-            metrics.update(
-                {k: v for k, v in final.items() if k.startswith("val/") or k in ("step", "epoch")}
-            )
+            done = train_stage(stage, stage_dir, callbacks)
+            metrics.update(stage_metrics(name, done))
         stage_dirs[name] = str(stage_dir)
+    # the recipe's result is its last stage's, also unprefixed (DESIGN "Outputs")
+    metrics.update(
+        {k: v for k, v in done.items() if k.startswith("val/") or k in ("step", "epoch")}
+    )
     write_json(run_dir / "stages.json", stage_dirs)
     write_json(run_dir / "metrics.json", metrics)
     return metrics

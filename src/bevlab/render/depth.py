@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from bevlab.geometry import BEVGrid, pixel_grid, unproject_depth
+from bevlab.geometry import BEVGrid, pixel_grid
 from bevlab.render.sampling import sample_bev
 
 
@@ -67,13 +67,18 @@ class DepthRenderer(nn.Module):
         B, S, H, W = tgt_depth.shape
         if self.output == "probs":
             bev = bev.sigmoid() if self.multilabel else bev.softmax(1)
-        px = pixel_grid(H, W, device=bev.device, dtype=bev.dtype).reshape(1, 1, -1, 2)
+        px = pixel_grid(H, W, device=bev.device, dtype=bev.dtype).reshape(-1, 2)
+        p = torch.cat([px, torch.ones_like(px[:, :1])], -1)  # (N, 3) homogeneous pixels
+        K_inv = torch.linalg.inv(tgt_K)  # (B, S, 3, 3)
+        T = T_bev_cam[:, None] @ T_ref_tgt  # (B, S, 4, 4) target camera -> BEV
+        # a point at z-depth d is t + d R K^-1 p: one (3 x 3) per target, one multiply-add
+        # per pixel (thesis Eq. 3.14-3.15 with the pose folded into the ray)
+        rays = p @ (T[..., :3, :3] @ K_inv).transpose(-1, -2)  # (B, S, N, 3) BEV metres per m
         depth = tgt_depth.reshape(B, S, -1)
-        pts = unproject_depth(px.expand(B, S, -1, 2), depth, tgt_K[:, :, None])  # (B, S, N, 3)
-        if self.push:
-            pts = pts + self.push * pts / pts.norm(dim=-1, keepdim=True).clamp(min=1e-6)
-        T = T_bev_cam[:, None] @ T_ref_tgt  # (B, S, 4, 4)
-        pts = pts @ T[..., :3, :3].transpose(-1, -2) + T[..., None, :3, 3]
+        if self.push:  # push metres further along the ray = push / |K^-1 p| more z-depth
+            ray_len = (p @ K_inv.transpose(-1, -2)).norm(dim=-1)
+            depth = torch.where(depth > 0, depth + self.push / ray_len, depth)
+        pts = torch.addcmul(T[..., None, :3, 3], depth[..., None], rays)  # (B, S, N, 3)
         if flow is not None:
             pts = self._displace(pts, flow, tgt_dt)
         # one BEV per target (a copy of B x S small BEVs): the samples come out as

@@ -23,12 +23,11 @@ def sample_bev(
     Returns:
         values (B, C, N) and valid (B, N): inside the grid extent (and band), finite.
     """
-    xy = points_bev[..., :2]
-    uv = grid.metric_to_normalized(xy)
-    valid = grid.contains(xy) & torch.isfinite(points_bev).all(-1)
+    uv = grid.metric_to_normalized(points_bev[..., :2])
+    valid = (uv.abs() <= 1).all(-1)  # inside the grid; false for NaN / inf too
     if z_band is not None:
         valid &= (points_bev[..., 2] >= z_band[0]) & (points_bev[..., 2] <= z_band[1])
-    uv = torch.where(valid[..., None], uv, torch.full_like(uv, -2.0))
+    uv = uv.masked_fill(~valid[..., None], -2.0)  # invalid points sample zeros
     out = F.grid_sample(
         bev, uv[:, None], mode="bilinear", padding_mode="zeros", align_corners=False
     )
