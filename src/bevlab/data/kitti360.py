@@ -71,6 +71,11 @@ def frame_id(seq: str, frame: int) -> str:
     return f"{seq};{frame:010d}"
 
 
+def image_path(root: Path, seq: str, frame: int) -> Path:
+    """The rectified cam0 image of a frame."""
+    return Path(root) / "data_2d_raw" / seq / "image_00" / "data_rect" / f"{frame:010d}.png"
+
+
 def read_perspective(path: Path) -> tuple[torch.Tensor, tuple[int, int]]:
     """K (3, 3) of the rectified cam0 (``P_rect_00``) and its image size (W, H) (``S_rect_00``)."""
     try:
@@ -157,7 +162,7 @@ class Kitti360Index:
         return [line.strip() for line in path.read_text().splitlines() if line.strip()]
 
     def image_path(self, seq: str, frame: int) -> Path:
-        return self.root / "data_2d_raw" / seq / "image_00" / "data_rect" / f"{frame:010d}.png"
+        return image_path(self.root, seq, frame)
 
 
 def labelled_ids(labels_root: Path, fraction: float) -> set[str]:

@@ -35,7 +35,7 @@ from rich.progress import Progress
 
 from bevlab.data.depth_store import FORMATS, DepthStore
 from bevlab.data.encodings import write_png
-from bevlab.data.kitti360 import read_cam0_to_world, read_perspective
+from bevlab.data.kitti360 import image_path, read_cam0_to_world, read_perspective
 from bevlab.data.nuscenes import PON_CLASSES, NuScenesIndex, missing_dataset
 from bevlab.data.pon_labels import LabelJob, label_jobs, make_labels, map_layers, map_path
 from bevlab.data.prepare_depth import load_metric3d, predict_depth, read_rgb
@@ -44,23 +44,25 @@ from bevlab.world.schemes import SKYEYE_CLASSES
 
 
 @dataclass
-class DepthFrame:
-    key: str  # the depth store's key of the frame
+class FrameImage:
+    """A frame to prepare and its image."""
+
+    key: str  # the frame's key in a depth or PV folder
     image: Path
     fx: float  # focal length (px) at the native image size
     size: tuple[int, int]  # native (W, H)
 
 
-def nuscenes_frames(root: Path, version: str) -> list[DepthFrame]:
+def nuscenes_frames(root: Path, version: str) -> list[FrameImage]:
     """Every CAM_FRONT sample_data frame (keyframes and sweeps)."""
     missing = missing_dataset(root, version)
     if missing:
         raise SystemExit(f"nuScenes not found at {root}: missing {missing[:4]}")
     frames = [f for fs in NuScenesIndex(root, version).scenes.values() for f in fs]
-    return [DepthFrame(f.token, root / f.filename, float(f.K[0, 0]), f.size) for f in frames]
+    return [FrameImage(f.token, root / f.filename, float(f.K[0, 0]), f.size) for f in frames]
 
 
-def kitti360_frames(root: Path) -> list[DepthFrame]:
+def kitti360_frames(root: Path) -> list[FrameImage]:
     """Every rectified cam0 frame with a pose, of every drive in ``data_poses/``."""
     calib = root / "calibration" / "perspective.txt"
     drives = sorted((root / "data_poses").glob("*/cam0_to_world.txt"))
@@ -73,8 +75,8 @@ def kitti360_frames(root: Path) -> list[DepthFrame]:
     for poses in drives:
         seq = poses.parent.name
         for f in sorted(read_cam0_to_world(poses)):
-            image = root / "data_2d_raw" / seq / "image_00" / "data_rect" / f"{f:010d}.png"
-            out.append(DepthFrame(f"{seq}/{f:010d}", image, float(K[0, 0]), size))
+            key, image = f"{seq}/{f:010d}", image_path(root, seq, f)
+            out.append(FrameImage(key, image, float(K[0, 0]), size))
     return out
 
 
