@@ -215,14 +215,15 @@ class Kitti360Sequences(Dataset):
         root = self.kitti.root
         self.frames: dict[str, list[int]] = {}  # seq -> frames with a pose, in order
         self.index: list[tuple[str, int]] = []
+        position: dict[str, dict[int, int]] = {}  # seq -> frame -> its place in frames
         skipped = 0
         for sid in self.kitti.split(self.split):
             seq, frame = sid.split(";")
             if seq not in self.frames:
                 self.frames[seq] = sorted(self.kitti.poses(seq))
-            position = {f: k for k, f in enumerate(self.frames[seq])}
-            if int(frame) in position:
-                self.index.append((seq, position[int(frame)]))
+                position[seq] = {f: k for k, f in enumerate(self.frames[seq])}
+            if int(frame) in position[seq]:
+                self.index.append((seq, position[seq][int(frame)]))
             else:
                 skipped += 1
         if skipped:
