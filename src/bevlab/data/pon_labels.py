@@ -99,11 +99,10 @@ class LabelJob:
 
 
 def _pose(record: dict) -> np.ndarray:
-    return (
-        from_quaternion(torch.tensor(record["rotation"]), torch.tensor(record["translation"]))
-        .double()
-        .numpy()
-    )
+    """T (4, 4) float64 of a record's rotation (w, x, y, z) and translation (global metres:
+    float64, as they are km from the map origin)."""
+    q, t = (torch.tensor(record[k], dtype=torch.float64) for k in ("rotation", "translation"))
+    return from_quaternion(q, t).numpy()
 
 
 def bottom_corners(ann: dict) -> np.ndarray:
