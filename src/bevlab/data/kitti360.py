@@ -40,13 +40,12 @@ import msgpack
 import numpy as np
 import torch
 from PIL import Image
-from torch.utils.data import Dataset
 
 from bevlab.data.check import require_files
 from bevlab.data.depth_store import DepthStore
 from bevlab.data.encodings import read_png
 from bevlab.data.pv_labels import IGNORE, multiclass_lut, read_class_map
-from bevlab.data.synthetic import TargetConfig, load_or_skip, target_frames
+from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
 from bevlab.geometry import BEVGrid, scale_intrinsics
 from bevlab.world.schemes import CITYSCAPES_TRAIN_IDS, SKYEYE_CLASSES
 
@@ -187,7 +186,7 @@ def camera_to_bev(height: float) -> torch.Tensor:
 
 
 @dataclass
-class Kitti360Sequences(Dataset):
+class Kitti360Sequences(ReferenceFrames):
     """Samples of one SkyEye split (batch keys as ``SyntheticSequences``; multiclass BEV
     ids of ``class_names``). ``size`` is the (W, H) images are resized to, with K scaled;
     depth and PV labels are resized (nearest) to it too."""
@@ -315,22 +314,9 @@ class Kitti360Sequences(Dataset):
         classes, to_bev = read_class_map(self.pv_dir / "classes.json")
         return multiclass_lut(classes, to_bev, self.class_names, str(self.pv_dir / "classes.json"))
 
-    def __len__(self) -> int:
-        return len(self.index)
-
-    def select(self, refs: list[tuple[str, int]]) -> Kitti360Sequences:
-        """A view restricted to the reference frames ``refs`` ((seq, position) pairs)."""
-        sub = Kitti360Sequences.__new__(Kitti360Sequences)
-        sub.__dict__.update(self.__dict__)
-        sub.index = list(refs)
-        return sub
-
     def sample_id(self, ref: tuple[str, int]) -> str:
         seq, k = ref
         return frame_id(seq, self.frames[seq][k])
-
-    def __getitem__(self, i: int) -> dict:
-        return load_or_skip(self._load, i, self.on_error)
 
     def _image(self, seq: str, frame: int) -> torch.Tensor:
         path = self.kitti.image_path(seq, frame)

@@ -34,13 +34,12 @@ from pathlib import Path
 import numpy as np
 import torch
 from PIL import Image
-from torch.utils.data import Dataset
 
 from bevlab.data.check import require_files
 from bevlab.data.depth_store import DepthStore
 from bevlab.data.encodings import decode_multilabel, read_png
 from bevlab.data.pv_labels import multilabel_lut, read_class_map
-from bevlab.data.synthetic import TargetConfig, load_or_skip, target_frames
+from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
 from bevlab.geometry import from_quaternion, scale_intrinsics
 
 TABLES = ("scene", "sample", "sample_data", "calibrated_sensor", "ego_pose", "sensor")
@@ -133,7 +132,7 @@ class NuScenesIndex:
 
 
 @dataclass
-class NuScenesSequences(Dataset):
+class NuScenesSequences(ReferenceFrames):
     """Samples of one PON split (batch keys as ``SyntheticSequences``). ``size`` is the
     (W, H) images are resized to, with K scaled; depth and PV labels are resized (nearest)
     to it too."""
@@ -219,22 +218,9 @@ class NuScenesSequences(Dataset):
             out += [frames[min(max(k + o, 0), len(frames) - 1)] for o in self.targets.offsets]
         return out
 
-    def __len__(self) -> int:
-        return len(self.index)
-
-    def select(self, refs: list[tuple[str, int]]) -> NuScenesSequences:
-        """A view restricted to the reference frames ``refs`` ((scene, frame) pairs)."""
-        sub = NuScenesSequences.__new__(NuScenesSequences)
-        sub.__dict__.update(self.__dict__)
-        sub.index = list(refs)
-        return sub
-
     def _resized(self, path: Path) -> np.ndarray:
         """A label PNG resized (nearest) to ``size``."""
         return np.array(Image.fromarray(read_png(path)).resize(self.size, Image.NEAREST))
-
-    def __getitem__(self, i: int) -> dict:
-        return load_or_skip(self._load, i, self.on_error)
 
     def _image(self, f: Frame) -> torch.Tensor:
         path = self.nusc.root / f.filename

@@ -14,6 +14,7 @@ PV targets are mapped to BEV classes by the label scheme's ``pv_to_bev``.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from collections.abc import Callable
@@ -58,15 +59,31 @@ class TargetConfig:
                 raise ValueError(f"ablation.{k}: expected >= 0, got {getattr(self, k)}")
 
 
-def load_or_skip(load: Callable[[int], dict], i: int, on_error: str) -> dict:
-    """Sample ``load(i)``; with ``on_error='skip'``, a sample whose files are missing or bad
-    becomes ``{"skipped": "<file>: <problem>"}`` (``collate`` drops it and lists it)."""
-    if on_error == "stop":
-        return load(i)
-    try:
-        return load(i)
-    except (OSError, ValueError) as e:
-        return {"skipped": str(e)}
+class ReferenceFrames(Dataset):
+    """What every dataset of samples shares: ``index``, the reference frames (sequence,
+    frame) pairs, one sample each, built by ``_load(i)``; with ``on_error='skip'``, a
+    sample whose files are missing or bad becomes ``{"skipped": "<file>: <problem>"}``
+    (``collate`` drops it and lists it)."""
+
+    index: list[tuple[str, int]]
+    on_error: str
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, i: int) -> dict:
+        if self.on_error == "stop":
+            return self._load(i)
+        try:
+            return self._load(i)
+        except (OSError, ValueError) as e:
+            return {"skipped": str(e)}
+
+    def select(self, refs: list[tuple[str, int]]):
+        """A view of this dataset restricted to the reference frames ``refs``."""
+        sub = copy.copy(self)
+        sub.index = list(refs)
+        return sub
 
 
 def target_frames(
@@ -120,7 +137,7 @@ def target_frames(
 
 
 @dataclass
-class SyntheticSequences(Dataset):
+class SyntheticSequences(ReferenceFrames):
     """Samples of one split. ``frames``: optional list of (seq_id, frame) references to use."""
 
     root: Path
@@ -162,16 +179,6 @@ class SyntheticSequences(Dataset):
         )
         self._pv_ok = self.scheme.pv_valid_ids()
 
-    def __len__(self) -> int:
-        return len(self.index)
-
-    def select(self, refs: list[tuple[str, int]]) -> SyntheticSequences:
-        """A view of this dataset restricted to the reference frames ``refs``."""
-        sub = SyntheticSequences.__new__(SyntheticSequences)
-        sub.__dict__.update(self.__dict__)
-        sub.index = list(refs)
-        return sub
-
     def _path(self, seq_id: str, folder: str, k: int) -> Path:
         return self.root / self.split / seq_id / folder / f"{k:06d}.png"
 
@@ -188,9 +195,6 @@ class SyntheticSequences(Dataset):
         if self.multilabel:
             return self._pv_lut[ids.clamp(max=self._pv_lut.shape[0] - 1)].permute(2, 0, 1), valid
         return self._pv_lut[ids], valid
-
-    def __getitem__(self, i: int) -> dict:
-        return load_or_skip(self._load, i, self.on_error)
 
     def _load(self, i: int) -> dict:
         seq_id, t = self.index[i]

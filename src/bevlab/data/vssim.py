@@ -41,11 +41,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
-from torch.utils.data import Dataset
 
 from bevlab.data import carla
 from bevlab.data.encodings import read_png
-from bevlab.data.synthetic import TargetConfig, load_or_skip, target_frames
+from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
 from bevlab.geometry import BEVGrid
 from bevlab.world.schemes import IGNORE
 
@@ -100,7 +99,7 @@ def intrinsics(v: dict, where: str) -> torch.Tensor:
 
 
 @dataclass
-class VSSimSequences(Dataset):
+class VSSimSequences(ReferenceFrames):
     """Samples of one split from one or several viewpoints (batch keys as
     ``SyntheticSequences``; ``meta`` also names the viewpoint)."""
 
@@ -168,18 +167,6 @@ class VSSimSequences(Dataset):
                 f"{path}: the BEV masks' grid (x {b['x']}, y {b['y']}, {b['resolution']} m) "
                 f"does not contain dataset.grid on whole cells ({e})"
             ) from None
-
-    def __len__(self) -> int:
-        return len(self.index)
-
-    def select(self, refs: list[tuple[str, int]]) -> VSSimSequences:
-        sub = VSSimSequences.__new__(VSSimSequences)
-        sub.__dict__.update(self.__dict__)
-        sub.index = list(refs)
-        return sub
-
-    def __getitem__(self, i: int) -> dict:
-        return load_or_skip(self._load, i, self.on_error)
 
     def _file(self, seq: str, view: str, kind: str, k: int) -> Path:
         return self.root / seq / view / kind / f"{k:06d}.png"
