@@ -94,6 +94,19 @@ def write_png(path: Path, array: np.ndarray) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+def read_rgb(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
+    """An image file as RGB uint8 (H, W, 3), resized (bilinear) to ``size`` = (W, H) when
+    given; a clear error names a missing, unreadable or truncated file."""
+    try:
+        with Image.open(path) as im:
+            im = im.convert("RGB")
+            return np.array(im.resize(size, Image.BILINEAR) if size else im)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: file is missing") from None
+    except OSError as e:
+        raise OSError(f"{path}: unreadable or truncated image ({e})") from None
+
+
 def read_png(path: Path) -> np.ndarray:
     """Read a PNG as a numpy array; a clear error names an unreadable or truncated file."""
     try:

@@ -43,7 +43,7 @@ from PIL import Image
 
 from bevlab.data.check import require_files
 from bevlab.data.depth_store import DepthStore
-from bevlab.data.encodings import read_png
+from bevlab.data.encodings import read_png, read_rgb
 from bevlab.data.pv_labels import IGNORE, multiclass_lut, read_class_map
 from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
 from bevlab.geometry import BEVGrid, scale_intrinsics
@@ -159,9 +159,6 @@ class Kitti360Index:
         if not path.is_file():
             raise FileNotFoundError(f"{path}: missing (SkyEye's KITTI-360-BEV split files)")
         return [line.strip() for line in path.read_text().splitlines() if line.strip()]
-
-    def image_path(self, seq: str, frame: int) -> Path:
-        return image_path(self.root, seq, frame)
 
 
 def labelled_ids(labels_root: Path, fraction: float) -> set[str]:
@@ -319,14 +316,7 @@ class Kitti360Sequences(ReferenceFrames):
         return frame_id(seq, self.frames[seq][k])
 
     def _image(self, seq: str, frame: int) -> torch.Tensor:
-        path = self.kitti.image_path(seq, frame)
-        try:
-            with Image.open(path) as im:
-                rgb = np.array(im.convert("RGB").resize(self.size, Image.BILINEAR))
-        except FileNotFoundError:
-            raise FileNotFoundError(f"{path}: file is missing") from None
-        except OSError as e:
-            raise OSError(f"{path}: unreadable or truncated image ({e})") from None
+        rgb = read_rgb(image_path(self.kitti.root, seq, frame), self.size)
         return torch.from_numpy(rgb).permute(2, 0, 1).float() / 255.0
 
     def _pv_path(self, seq: str, frame: int) -> Path:

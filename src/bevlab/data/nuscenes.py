@@ -37,7 +37,7 @@ from PIL import Image
 
 from bevlab.data.check import require_files
 from bevlab.data.depth_store import DepthStore
-from bevlab.data.encodings import decode_multilabel, read_png
+from bevlab.data.encodings import decode_multilabel, read_png, read_rgb
 from bevlab.data.pv_labels import multilabel_lut, read_class_map
 from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
 from bevlab.geometry import from_quaternion, scale_intrinsics
@@ -223,14 +223,7 @@ class NuScenesSequences(ReferenceFrames):
         return np.array(Image.fromarray(read_png(path)).resize(self.size, Image.NEAREST))
 
     def _image(self, f: Frame) -> torch.Tensor:
-        path = self.nusc.root / f.filename
-        try:
-            with Image.open(path) as im:
-                rgb = np.array(im.convert("RGB").resize(self.size, Image.BILINEAR))
-        except FileNotFoundError:
-            raise FileNotFoundError(f"{path}: file is missing") from None
-        except OSError as e:
-            raise OSError(f"{path}: unreadable or truncated image ({e})") from None
+        rgb = read_rgb(self.nusc.root / f.filename, self.size)
         return torch.from_numpy(rgb).permute(2, 0, 1).float() / 255.0
 
     def _load(self, i: int) -> dict:

@@ -34,11 +34,11 @@ from pathlib import Path
 from rich.progress import Progress
 
 from bevlab.data.depth_store import FORMATS, DepthStore
-from bevlab.data.encodings import write_png
+from bevlab.data.encodings import read_rgb, write_png
 from bevlab.data.kitti360 import image_path, read_cam0_to_world, read_perspective
 from bevlab.data.nuscenes import PON_CLASSES, NuScenesIndex, missing_dataset
 from bevlab.data.pon_labels import LabelJob, label_jobs, make_labels, map_layers, map_path
-from bevlab.data.prepare_depth import load_metric3d, predict_depth, read_rgb
+from bevlab.data.prepare_depth import load_metric3d, predict_depth
 from bevlab.data.prepare_pv import PVFrame, check_class_map, import_pv
 from bevlab.world.schemes import SKYEYE_CLASSES
 

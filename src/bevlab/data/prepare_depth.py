@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
-from PIL import Image
 
 INPUT_HW = (616, 1064)
 MEAN = torch.tensor([123.675, 116.28, 103.53]).view(3, 1, 1)
@@ -69,13 +68,3 @@ def predict_depth(net: torch.nn.Module, rgb: np.ndarray, fx: float) -> np.ndarra
     depth = pred * (fx * s / CANONICAL_FOCAL)
     depth = F.interpolate(depth, size=(H, W), mode="bilinear", align_corners=False)
     return depth[0, 0].clamp(0, MAX_DEPTH).numpy().astype(np.float32)
-
-
-def read_rgb(path: Path) -> np.ndarray:
-    try:
-        with Image.open(path) as im:
-            return np.array(im.convert("RGB"))
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: file is missing") from None
-    except OSError as e:
-        raise OSError(f"{path}: unreadable or truncated image ({e})") from None

@@ -20,13 +20,12 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from bevlab.data.encodings import read_png
+from bevlab.data.encodings import atomic_write_bytes, read_png
 from bevlab.data.pv_labels import multiclass_lut, multilabel_lut, read_class_map
 
 DRIVE = re.compile(r"\d{4}_\d{2}_\d{2}_drive_\d{4}_sync")
@@ -85,9 +84,6 @@ def import_pv(
             raise ValueError(
                 f"{src}: ids {bad[:5].tolist()} beyond the {n_ids} classes of the class map"
             )
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_suffix(".png.tmp")
-        shutil.copyfile(src, tmp)
-        tmp.replace(out)  # an interrupted import leaves no half file
+        atomic_write_bytes(out, src.read_bytes())  # an interrupted import leaves no half file
         imported += 1
     return imported, missing
