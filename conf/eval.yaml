@@ -17,6 +17,8 @@ experiment: eval
 ckpt_path: null
 split: val
 seed: 0
+model:
+  compile: false         # torch.compile the network's forward in place (see README, Performance)
 data:
   batch_size: 8
   num_workers: 1

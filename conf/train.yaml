@@ -19,6 +19,8 @@ experiment: rendbev
 mode: rendbev            # rendbev | supervised | finetune
 init_ckpt: null          # finetune: the checkpoint to start from
 seed: 0
+model:
+  compile: false         # torch.compile the network's forward in place (see README, Performance)
 optim:
   lr: 2e-3
   weight_decay: 1e-4

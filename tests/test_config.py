@@ -31,3 +31,20 @@ def test_real_datasets_read_the_depth_of_the_ablations_model():
         small = compose_train(["+experiment=depth_small", f"dataset={dataset}"])
         assert base.dataset.depth_source == "metric3d_giant2"
         assert small.dataset.depth_source == "metric3d_small"
+
+
+def test_a_compiled_network_is_the_same_run_with_the_same_checkpoint_keys():
+    from bevlab.config import config_hash
+    from bevlab.run import build_model
+    from bevlab.sweep.trial import compose_train
+
+    eager_cfg = compose_train(["profile=smoke"])
+    compiled_cfg = compose_train(["profile=smoke", "model.compile=true"])
+    # compiling changes how the forward runs, not what the run computes: same directory
+    assert config_hash(compiled_cfg) == config_hash(eager_cfg)
+    assert config_hash(compose_train(["profile=smoke", "trainer.precision=bf16-mixed"])) != (
+        config_hash(eager_cfg)
+    )
+    eager, compiled = build_model(eager_cfg), build_model(compiled_cfg)
+    assert compiled._compiled_call_impl is not None and eager._compiled_call_impl is None
+    assert list(compiled.state_dict()) == list(eager.state_dict())

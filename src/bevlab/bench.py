@@ -19,7 +19,9 @@ run (these machines are noisy). Figures so far:
       each as the cost per unit of work at the largest setting over the smallest (1.0 is
       linear; fixed overheads make it smaller);
     * a RendBEV training step with volumetric rendering through a density field (m = 32,
-      64) against the depth-based step (KITTI-360-like world): time ratio and memory.
+      64) against the depth-based step (KITTI-360-like world): time ratio and memory;
+    * the default job's training step under bf16 autocast and with the network compiled,
+      against the fp32 eager step (``trainer.precision`` and ``model.compile`` options).
 A busy machine (1-minute load above a quarter of the cores before the run) is reported
 in the results and on the console: its figures are not comparable.
 """
@@ -299,6 +301,65 @@ def bench_volumetric_step(device: str, sync) -> dict:
     return out
 
 
+def bench_step_options(device: str, sync, repeats: int = 5) -> dict:
+    """The default job's training step (forward, render+loss, backward, optimiser; one
+    cached batch) as it is (fp32, eager), under bf16 autocast (what
+    ``trainer.precision=bf16-mixed`` runs) and with the network compiled
+    (``model.compile=true``), timed interleaved so that the ratios share the machine's
+    state; the compiled network's first step (compilation included) is reported apart."""
+    from bevlab.run import build_datamodule, build_task
+    from bevlab.sweep.trial import compose_train
+
+    cfg = compose_train(["profile=quick"])
+    dm = build_datamodule(cfg, "rendbev")
+    dm.prepare_data()
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    batch = {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
+
+    def stepper(compiled: bool, bf16: bool):
+        task = build_task(cfg, "rendbev").to(device).train()
+        if compiled:
+            task.model.compile()
+        opt = torch.optim.AdamW([p for p in task.parameters() if p.requires_grad], 1e-4)
+
+        def step():
+            opt.zero_grad()
+            with torch.autocast(device, dtype=torch.bfloat16, enabled=bf16):
+                loss = task.training_step(batch, 0)
+            loss.backward()
+            opt.step()
+            sync()
+
+        return step
+
+    steps = {
+        "fp32": stepper(False, False),
+        "bf16": stepper(False, True),
+        "compiled": stepper(True, False),
+    }
+    t0 = time.perf_counter()
+    try:
+        steps["compiled"]()
+        out = {"options/compile_first_step_s": time.perf_counter() - t0}
+    except Exception as e:  # inductor needs a C++ compiler (CPU) or Triton (CUDA)
+        out = {"options/compile_error": f"{type(e).__name__}: {str(e)[:200]}"}
+        del steps["compiled"]
+    times = {name: [] for name in steps}
+    for step in steps.values():
+        step()  # warm-up
+    for _ in range(repeats):
+        for name, step in steps.items():
+            t = time.perf_counter()
+            step()
+            times[name].append(time.perf_counter() - t)
+    for name, ts in times.items():
+        out[f"options/{name}_step_s"] = statistics.median(ts)
+    for name in set(steps) - {"fp32"}:
+        out[f"options/{name}_vs_fp32"] = out[f"options/{name}_step_s"] / out["options/fp32_step_s"]
+    return out
+
+
 def bench_train_memory(steps: int = 30) -> dict:
     """Peak resident memory (MiB) of ``python src/train.py trainer.max_steps=<steps>`` (the
     default job, quick profile) in its own process, with its evaluation; the peak is
@@ -377,17 +438,13 @@ def bench_one_model(name: str, size: str, device: str) -> dict:
     alone in its process (``--one-model name:size``). On CPU the memory is the highest
     rise of the resident set during the first inference (activations and workspace;
     ``peak_rss_rise``); on CUDA the peak allocated then (weights included)."""
-    from hydra.utils import instantiate
-
-    from bevlab.run import bev_grid
+    from bevlab.run import build_model
     from bevlab.sweep.trial import compose_train
 
     cfg = compose_train([f"model={name}", *SIZES[size]])
-    grid = bev_grid(cfg)
     d = cfg.dataset
     W, H = tuple(d.image_size) if "image_size" in d else (d.world.width, d.world.height)
-    model = instantiate(cfg.model, _partial_=True)(grid=grid, num_classes=len(d.class_names))
-    model = model.to(device).eval()
+    model = build_model(cfg).to(device).eval()
     image = torch.rand(1, 3, H, W, device=device)
     K = intrinsics_from_hfov(64.0, W, H).to(device)[None]
     T = CameraMount(height=1.5).T_bev_cam().to(device)[None]
@@ -404,7 +461,7 @@ def bench_one_model(name: str, size: str, device: str) -> dict:
         "latency_s": t,
         "peak_mib": peak,
         "params_m": sum(p.numel() for p in model.parameters()) / 1e6,
-        "input": f"{W}x{H} -> {grid.shape[0]}x{grid.shape[1]}",
+        "input": f"{W}x{H} -> {model.grid.shape[0]}x{model.grid.shape[1]}",
         "backbone": cfg.model.encoder.backbone,
     }
 
@@ -480,10 +537,17 @@ def main(argv=None) -> None:
     res.update(bench_scaling(a.device, sync))
     res.update(bench_training_step(a.device))
     res.update(bench_volumetric_step(a.device, sync))
+    res.update(bench_step_options(a.device, sync))
     res.update(bench_train_memory())
     res.update(bench_models(a.device))
     out = Path(a.out)
     atomic_write_bytes(out, json.dumps(res, indent=1).encode())
+    compiled = (
+        f"{res['options/compiled_vs_fp32']:.2f}x ({res['options/compiled_step_s']:.2f} s; "
+        f"first step {res['options/compile_first_step_s']:.0f} s)"
+        if "options/compiled_vs_fp32" in res
+        else f"failed: {res['options/compile_error']}"
+    )
     lines = [
         "| figure | value | target |",
         "|---|---|---|",
@@ -501,6 +565,8 @@ def main(argv=None) -> None:
         f"| volumetric, 64 vs 16 samples, per sample | {res['scaling/volumetric_vs_linear']:.2f}x linear ({res['scaling/volumetric_slope_s_per_sample'] * 1000:.1f} ms/sample) | <= 1.2 |",
         f"| RendBEV step, volumetric (field, m=32) / depth-based | {res['volstep/volumetric_32_vs_depth']:.1f}x ({res['volstep/volumetric_32_s']:.2f} vs {res['volstep/depth_s']:.2f} s; memory {res['volstep/volumetric_32_mib']:.0f} vs {res['volstep/depth_mib']:.0f} MiB) | thesis: about 8x |",
         f"| RendBEV step, volumetric (field, m=64) / depth-based | {res['volstep/volumetric_64_vs_depth']:.1f}x ({res['volstep/volumetric_64_s']:.2f} s; memory {res['volstep/volumetric_64_mib']:.0f} MiB) | |",
+        f"| training step, bf16 autocast / fp32 (trainer.precision=bf16-mixed) | {res['options/bf16_vs_fp32']:.2f}x ({res['options/bf16_step_s']:.2f} vs {res['options/fp32_step_s']:.2f} s) | < 1: it helps |",
+        f"| training step, compiled / eager (model.compile=true) | {compiled} | < 1: it helps |",
     ]
     if res["machine/busy"]:
         lines.insert(

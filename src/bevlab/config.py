@@ -11,8 +11,15 @@ from omegaconf import DictConfig, OmegaConf
 # the Hydra config tree of the repository (the package is installed in editable mode)
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 
-# keys that may differ between a run and its resumption (they do not change results)
-VOLATILE = ("trainer.progress_bar", "data.num_workers", "data.gen_workers", "paths")
+# keys that may differ between a run and its resumption (they do not change results;
+# a compiled forward computes what the eager one does, up to float rounding)
+VOLATILE = (
+    "trainer.progress_bar",
+    "data.num_workers",
+    "data.gen_workers",
+    "paths",
+    "model.compile",
+)
 
 
 def overrides_hash(overrides: str) -> str:

@@ -11,7 +11,7 @@ import lightning as L
 import torch
 from hydra.utils import instantiate
 from lightning.pytorch.utilities.exceptions import SIGTERMException
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 from rich.console import Console
 from rich.table import Table
 
@@ -162,11 +162,26 @@ def check_job(cfg: DictConfig) -> None:
         instantiate(cfg.field.model)
 
 
+def build_model(cfg: DictConfig) -> torch.nn.Module:
+    """The BEV network of ``cfg.model`` on the dataset's grid and classes. With
+    ``model.compile=true`` its forward is compiled in place (``nn.Module.compile``: the
+    state dict keeps its keys, so checkpoints load into either)."""
+    model_cfg = cfg.model.copy()
+    with open_dict(model_cfg):
+        compile_forward = bool(model_cfg.pop("compile", False))
+    # objects are passed after instantiation: Hydra would turn a dataclass argument into a config
+    model = instantiate(model_cfg, _partial_=True)(
+        grid=bev_grid(cfg), num_classes=len(cfg.dataset.class_names)
+    )
+    if compile_forward:
+        model.compile()
+    return model
+
+
 def build_task(cfg: DictConfig, mode: str, init_ckpt: str | None = None) -> BEVTask:
     grid = bev_grid(cfg)
     C, ml = len(cfg.dataset.class_names), cfg.dataset.multilabel
-    # objects are passed after instantiation: Hydra would turn a dataclass argument into a config
-    model = instantiate(cfg.model, _partial_=True)(grid=grid, num_classes=C)
+    model = build_model(cfg)
     renderer = (
         instantiate(cfg.renderer, _partial_=True)(grid=grid, multilabel=ml)
         if mode == "rendbev"
@@ -637,12 +652,8 @@ def evaluate_job(cfg: DictConfig, run_dir: Path) -> dict:
             raise ValueError(
                 "eval: give ckpt_path=<checkpoint> or a baseline (model=ipm | model=depth_unprojection)"
             )
-        grid = bev_grid(cfg)
-        model = instantiate(cfg.model, _partial_=True)(
-            grid=grid, num_classes=len(cfg.dataset.class_names)
-        )
         task = BEVTask(
-            model,
+            build_model(cfg),
             None,
             {},
             {},

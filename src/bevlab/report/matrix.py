@@ -30,7 +30,8 @@ from bevlab.sweep.trial import compose_train
 TRAIN_SCRIPT = CONF_DIR.parent / "src" / "train.py"
 PROFILES = ("smoke", "quick", "full")
 # What the matrix adds to a profile. quick: 200 steps per run (the quick profile trains 500)
-# so that the 33 runs fit 3 hours on a 2-core CPU (about 1.1 s per step at quick sizes).
+# so that the 33 runs fit 3 hours on a 2-core CPU (about 1.1 s per step at quick sizes);
+# a table may set its own quick length (``Table.quick_steps``: the motion study's 1000).
 MATRIX_OVERRIDES = {"smoke": (), "quick": ("trainer.max_steps=200",), "full": ()}
 NAMES = {"nuscenes": "nuScenes", "kitti360": "KITTI-360", "vssim": "VS-Sim"}
 
@@ -95,11 +96,14 @@ def plan(
                 continue
             if row.run not in jobs:
                 ds = sources[row.dataset or t.dataset]
+                length = MATRIX_OVERRIDES[profile]
+                if profile == "quick" and t.quick_steps is not None:
+                    length = (f"trainer.max_steps={t.quick_steps}",)
                 overrides = [
                     f"+experiment={row.run.experiment}",
                     *ds.overrides,
                     f"profile={profile}",
-                    *MATRIX_OVERRIDES[profile],
+                    *length,
                     *row.run.overrides,
                     *extra,
                 ]

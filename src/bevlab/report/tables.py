@@ -46,6 +46,8 @@ class Table:
     group_name: str = ""  # header of the group column ("BEV (%)"), "" when there is none
     paper: str | None = field(default=None)  # paper CSV name; None: table_<id>.csv
     thesis: bool = True  # False: a bevlab study the thesis has no table for
+    quick_steps: int | None = None  # the quick matrix's length for this table's runs, when
+    # its default (MATRIX_OVERRIDES) is too short to measure what the table studies
 
     @property
     def paper_file(self) -> str:
@@ -367,6 +369,7 @@ TABLES: tuple[Table, ...] = (
         ),
         extra="split",
         thesis=False,
+        quick_steps=1000,  # at 200 steps not even the static world learns an object class
     ),
     Table(
         "4.2-random",
