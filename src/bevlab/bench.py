@@ -4,8 +4,9 @@ Each figure is the median of repeated runs after warm-up; ratios are measured in
 run (these machines are noisy). Figures so far:
     * world: full frames per second (RGB, depth, PV semantics, pseudolabels, predicted
       depth, BEV ground truth and mask) at 192x96 px and a 64x64 BEV, one thread;
-    * depth renderer vs a bare ``grid_sample`` of the same points and channels
-      (throughput ratio, forward + backward);
+    * depth renderer vs a bare ``grid_sample`` of as many points and channels as it
+      samples (its valid pixels; throughput ratio, forward + backward), and vs one of
+      every target pixel (what a dense renderer samples);
     * Simple-BEV lifting vs a bare 4-D ``grid_sample`` on precomputed coordinates;
     * every model of ``conf/model``: parameters, inference latency at batch 1 and peak
       memory at the ``quick`` sizes (synthetic nuScenes-like world, CPU widths) and the
@@ -89,23 +90,32 @@ def bench_depth_renderer(device: str, sync) -> dict:
     T_bev_cam = CameraMount(height=1.5).T_bev_cam().to(device).expand(B, 4, 4)
     T = torch.eye(4, device=device).expand(B, S, 4, 4)
     depth = torch.rand(B, S, H, W, device=device) * 30 + 2
+    depth[..., : H // 2, :] = 80.0  # the upper half sees beyond the grid, as a road scene
     bev = torch.randn(B, C, *grid.shape, device=device, requires_grad=True)
     r = DepthRenderer(grid)
 
     def ours():
-        out, _ = r(bev, depth, K, T, T_bev_cam)
-        out.sum().backward()
+        r.render_pixels(bev, depth, K, T, T_bev_cam).values.sum().backward()
 
-    coords = torch.rand(B, 1, S * H * W, 2, device=device) * 2 - 1
+    M = r.render_pixels(bev.detach(), depth, K, T, T_bev_cam).values.shape[1]
+    valid_points = torch.rand(B, 1, M // B, 2, device=device) * 2 - 1
+    all_points = torch.rand(B, 1, S * H * W, 2, device=device) * 2 - 1
 
-    def bare():
+    def bare(coords):
         F.grid_sample(bev, coords, align_corners=False).sum().backward()
 
-    t_ours, t_bare = timed(ours, sync=sync), timed(bare, sync=sync)
+    t_ours = timed(ours, sync=sync)
+    t_valid = timed(lambda: bare(valid_points), sync=sync)
+    t_all = timed(lambda: bare(all_points), sync=sync)
     return {
         "render/depth_s": t_ours,
-        "render/bare_grid_sample_s": t_bare,
-        "render/throughput_vs_grid_sample": t_bare / t_ours,
+        "render/valid_fraction": M / (B * S * H * W),
+        "render/bare_grid_sample_s": t_valid,
+        "render/bare_grid_sample_every_pixel_s": t_all,
+        # the renderer's overhead: it samples its M valid points, the bare call as many
+        "render/throughput_vs_grid_sample": t_valid / t_ours,
+        # against sampling every pixel of the targets (what a dense renderer does)
+        "render/throughput_vs_every_pixel": t_all / t_ours,
         "render/target_ratio": 0.8,
     }
 
@@ -143,19 +153,25 @@ def render_loss_cost(grid, C, B, S, H, W, device, sync, renderer=None, repeats=5
     the result and its backward: the RendBEV work that is not the network."""
     from bevlab.losses import BalancedBCE
     from bevlab.render import DepthRenderer
+    from bevlab.render.pixels import RenderedPixels
 
     r = renderer or DepthRenderer(grid)
     K = intrinsics_from_hfov(70.0, W, H).to(device).expand(B, S, 3, 3)
     T_bev_cam = CameraMount(height=1.5).T_bev_cam().to(device).expand(B, 4, 4)
     T = torch.eye(4, device=device).expand(B, S, 4, 4)
     depth = torch.rand(B, S, H, W, device=device) * 30 + 2
-    target = torch.rand(B * S, C, H, W, device=device) > 0.8
+    depth[..., : H // 2, :] = 80.0  # the upper half sees beyond the grid, as a road scene
+    target = torch.rand(B, S, C, H, W, device=device) > 0.8
     bev = torch.randn(B, C, *grid.shape, device=device, requires_grad=True)
     loss = BalancedBCE(C).to(device)
 
-    def step():
-        pred, valid = r(bev, depth, K, T, T_bev_cam)
-        loss(pred.flatten(0, 1), target, valid.flatten(0, 1)).backward()
+    def step():  # as BEVTask: the losses read the rendered pixels as (1, C, M)
+        if hasattr(r, "render_pixels"):
+            px = r.render_pixels(bev, depth, K, T, T_bev_cam)
+        else:
+            px = RenderedPixels.from_dense(*r(bev, depth, K, T, T_bev_cam))
+        ones = torch.ones(1, px.index.numel(), dtype=torch.bool, device=device)
+        loss(px.values[None], px.take(target)[None], ones).backward()
 
     return timed(step, repeats=repeats, warmup=1, sync=sync)
 
@@ -552,7 +568,8 @@ def main(argv=None) -> None:
         "| figure | value | target |",
         "|---|---|---|",
         f"| world frames/s (1 thread, 192x96, 64x64 BEV) | {res['world/frames_per_s']:.1f} | >= 25 |",
-        f"| depth renderer throughput / bare grid_sample | {res['render/throughput_vs_grid_sample']:.2f} | >= 0.8 |",
+        f"| depth renderer throughput / bare grid_sample of as many points | {res['render/throughput_vs_grid_sample']:.2f} | >= 0.8 |",
+        f"| depth renderer / bare grid_sample of every pixel ({res['render/valid_fraction']:.0%} valid) | {res['render/throughput_vs_every_pixel']:.2f} | |",
         f"| lifting cost / bare grid_sample | {res['lifting/cost_vs_grid_sample']:.2f} | <= 1.1 |",
         f"| training step (default job, quick) | {res['step/step_s']:.3f} s | |",
         f"| data wait / step ({res['data/num_workers']} worker) | {res['step/data_share']:.1%} | <= 5 % |",

@@ -20,7 +20,7 @@ def test_multilabel_dynamic_channels_only_on_the_reference_frame():
     target = torch.zeros(2, 4, 3, 5, dtype=torch.bool)
     valid = torch.ones(2, 3, 5, dtype=torch.bool)
     valid[:, 0, 0] = False
-    is_ref = torch.tensor([True, False])
+    is_ref = torch.tensor([True, False])[:, None, None]
     v = mask_dynamic(target, valid, is_ref, DYN, multilabel=True)
     assert v.shape == (2, 4, 3, 5)
     assert torch.equal(v[0], valid[0].expand(4, 3, 5))  # reference: every class
@@ -31,7 +31,9 @@ def test_multilabel_dynamic_channels_only_on_the_reference_frame():
 def test_multiclass_pixels_of_dynamic_classes_only_on_the_reference_frame():
     target = torch.tensor([[[0, 1, 2, 3, 255]], [[0, 1, 2, 3, 255]]])
     valid = target != 255
-    v = mask_dynamic(target, valid, torch.tensor([True, False]), DYN, multilabel=False)
+    v = mask_dynamic(
+        target, valid, torch.tensor([True, False])[:, None, None], DYN, multilabel=False
+    )
     assert v.tolist() == [[[True, True, True, True, False]], [[True, False, True, False, False]]]
 
 
@@ -45,7 +47,7 @@ def test_multilabel_terms_take_a_mask_per_class(term):
     per_class = valid.unsqueeze(1).expand(2, 4, 3, 5)
     assert term(logits, target, per_class) == pytest.approx(term(logits, target, valid).item())
     # a masked-out channel does not change the loss, whatever it predicts
-    m = mask_dynamic(target, valid, torch.tensor([False, False]), DYN, multilabel=True)
+    m = mask_dynamic(target, valid, torch.zeros(2, 1, 1, dtype=torch.bool), DYN, multilabel=True)
     other = logits.clone()
     other[:, [1, 3]] = 50.0
     assert term(other, target, m) == pytest.approx(term(logits, target, m).item())

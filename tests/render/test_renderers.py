@@ -62,6 +62,63 @@ def test_depth_renderer_gradcheck():
     assert torch.autograd.gradcheck(lambda b: r(b, depth, K, T, T_bev_cam)[0], (bev,))
 
 
+def test_sampling_each_point_on_its_own_bev_equals_sampling_each_bev():
+    from bevlab.render.sampling import sample_bev, sample_bev_at
+
+    g = torch.Generator().manual_seed(0)
+    B, C, M = 3, 4, 400
+    bev = torch.randn(B, C, *GRID.shape, generator=g)
+    # points over the whole grid and just inside its four edges, where bilinear taps fall
+    # beyond a map (zero padding there, never the neighbouring map of the atlas)
+    xy = torch.rand(M, 2, generator=g) * torch.tensor([32.0, -32.0]) + torch.tensor([1.0, 16.0])
+    xy[:40, 1], xy[40:80, 1] = 15.99, -15.99
+    xy[80:120, 0], xy[120:160, 0] = 1.01, 32.99
+    sample = torch.randint(0, B, (M,), generator=g)
+    pts = torch.cat([xy, torch.zeros(M, 1)], -1)
+    uv = GRID.metric_to_normalized(xy)
+    ours = sample_bev_at(bev, uv, sample)
+    assert torch.equal(sample_bev_at(bev, uv, sample, chunks=3), ours)  # 400 = 3 x 134 - 2
+    ref = torch.stack(
+        [
+            sample_bev(bev[b : b + 1], pts[i : i + 1][None], GRID)[0][0, :, 0]
+            for i, b in enumerate(sample.tolist())
+        ],
+        1,
+    )
+    # equal up to float32 rounding of the longer atlas row (about 1e-5 px here)
+    assert ours.shape == (C, M) and torch.allclose(ours, ref, atol=1e-4)
+    # the gradient too, in float64
+    b64 = bev[:, :2, :6, :5].double().requires_grad_()
+    small = BEVGrid(x=(1.0, 4.0), y=(1.25, -1.25), resolution=0.5)
+    uv64 = torch.rand(30, 2, dtype=torch.float64, generator=g) * 2 - 1
+    s64 = torch.randint(0, B, (30,), generator=g)
+    assert small.shape == (6, 5)
+    for chunks in (1, 4):
+        assert torch.autograd.gradcheck(lambda b, c=chunks: sample_bev_at(b, uv64, s64, c), (b64,))
+
+
+def test_rendered_pixels_are_the_valid_pixels_of_the_dense_rendering():
+    from bevlab.render.pixels import RenderedPixels
+
+    K, T_bev_cam, T_ref_tgt, depth = _scene(B=3, S=2)
+    depth[:, :, :3] = 200.0  # the top rows see beyond the grid
+    bev = torch.randn(3, 4, *GRID.shape)
+    r = DepthRenderer(GRID, z_band=(-1.0, 3.0))
+    px = r.render_pixels(bev, depth, K, T_ref_tgt, T_bev_cam)
+    out, valid = r(bev, depth, K, T_ref_tgt, T_bev_cam)
+    assert px.values.shape == (4, int(valid.sum())) and not valid[:, :, :3].any()
+    assert torch.equal(out.permute(2, 0, 1, 3, 4)[:, valid], px.values)
+    assert not out.permute(2, 0, 1, 3, 4)[:, ~valid].any()
+    again = RenderedPixels.from_dense(out, valid)
+    assert torch.equal(again.index, px.index) and torch.equal(again.values, px.values)
+    # per-pixel and per-class target data are taken at the same pixels, in the same order
+    ids = torch.arange(3 * 2 * 12 * 16).view(3, 2, 12, 16)
+    assert torch.equal(px.take(ids), ids.flatten()[valid.flatten()])
+    per_class = ids[:, :, None].expand(3, 2, 4, 12, 16) * 10 + torch.arange(4).view(1, 1, 4, 1, 1)
+    assert torch.equal(px.take(per_class), px.take(ids)[None] * 10 + torch.arange(4)[:, None])
+    assert torch.equal(px.frame, px.index // (12 * 16))
+
+
 def test_volumetric_with_step_density_equals_depth_rendering():
     K, T_bev_cam, T_ref_tgt, depth = _scene()
     bev = torch.randn(2, 3, *GRID.shape)

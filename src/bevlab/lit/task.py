@@ -20,6 +20,7 @@ from bevlab.lit.checkpointing import load_prefixed_weights
 from bevlab.lit.schedule import adamw_one_cycle
 from bevlab.losses.motion import flow_smoothness, mask_dynamic
 from bevlab.metrics import MaskedIoU
+from bevlab.render.pixels import RenderedPixels
 
 
 class BEVTask(L.LightningModule):
@@ -108,6 +109,19 @@ class BEVTask(L.LightningModule):
             bev, batch["tgt_depth"], batch["tgt_K"], batch["T_ref_tgt"], batch["T_bev_cam"], **extra
         )
 
+    def render_pixels(
+        self, batch: dict, bev: torch.Tensor, flow: torch.Tensor | None = None
+    ) -> RenderedPixels:
+        """What ``render`` gives, at the valid pixels only: the depth renderer samples
+        nothing else (``DepthRenderer.render_pixels``), another renderer's dense output
+        is packed."""
+        if not hasattr(self.renderer, "render_pixels"):
+            return RenderedPixels.from_dense(*self.render(batch, bev, flow))
+        extra = {"flow": flow, "tgt_dt": batch["tgt_dt"]} if flow is not None else {}
+        return self.renderer.render_pixels(
+            bev, batch["tgt_depth"], batch["tgt_K"], batch["T_ref_tgt"], batch["T_bev_cam"], **extra
+        )
+
     def _losses(self, batch: dict) -> dict[str, torch.Tensor]:
         t0 = time.perf_counter()
         flow = None
@@ -122,18 +136,17 @@ class BEVTask(L.LightningModule):
                 raise RuntimeError(
                     "mode=rendbev received a batch with BEV labels: no BEV label may reach training"
                 )
-            pred, valid = self.render(batch, bev, flow)
+            # the losses read the M rendered pixels as one batch of M: (1, C, M), (1, M)
+            px = self.render_pixels(batch, bev, flow)
             s = self.ray_stride
-            valid = valid & batch["tgt_valid"][..., ::s, ::s]
-            target = batch["tgt_semantics"][..., ::s, ::s]
-            pred = pred.flatten(0, 1)
-            target = target.flatten(0, 1)
-            valid = valid.flatten(0, 1)
+            pred = px.values[None]
+            target = px.take(batch["tgt_semantics"][..., ::s, ::s])[None]
+            valid = px.take(batch["tgt_valid"][..., ::s, ::s])[None]
             if self.dynamic_classes is not None:
                 valid = mask_dynamic(
                     target,
                     valid,
-                    batch["tgt_is_ref"].flatten(0, 1),
+                    batch["tgt_is_ref"].flatten()[px.frame][None],
                     self.dynamic_classes.to(valid.device),
                     self.multilabel,
                 )

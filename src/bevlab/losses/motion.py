@@ -36,15 +36,18 @@ def mask_dynamic(
     """The valid mask of rendered PV supervision with dynamic classes kept on the reference
     frame only.
 
-    target: (N, C, H, W) bool (multilabel) or (N, H, W) long ids (255 ignore); valid
-    (N, H, W) bool; is_ref (N,) bool; dynamic (C,) bool. Returns, multilabel, a per-class
-    mask (N, C, H, W): dynamic channels invalid on non-reference frames; multiclass, a
-    pixel mask (N, H, W): pixels labelled with a dynamic class invalid on non-reference
-    frames (classes compete in one softmax, so a channel cannot be left out alone).
+    target: (N, C, *P) bool (multilabel) or (N, *P) long ids (255 ignore), for pixels P
+    ((H, W) of N images, or (M,) rendered pixels with N = 1: ``RenderedPixels``); valid
+    (N, *P) bool; is_ref bool broadcastable to valid: whether a pixel's target is the
+    reference frame ((N, 1, 1) per image, or (N, M) per pixel); dynamic (C,) bool.
+    Returns, multilabel, a per-class mask (N, C, *P): dynamic channels invalid on
+    non-reference frames; multiclass, a pixel mask (N, *P): pixels labelled with a dynamic
+    class invalid on non-reference frames (classes compete in one softmax, so a channel
+    cannot be left out alone).
     """
-    ref = is_ref.view(-1, *([1] * (valid.dim() - 1)))
+    ref = is_ref
     if multilabel:
-        keep = ref.unsqueeze(1) | ~dynamic.view(1, -1, 1, 1)
+        keep = ref.unsqueeze(1) | ~dynamic.view(1, -1, *([1] * (valid.dim() - 1)))
         return valid.unsqueeze(1) & keep
     C = dynamic.shape[0]
     labelled_dynamic = dynamic[target.clamp(max=C - 1)] & (target < C)

@@ -6,7 +6,8 @@ import torch
 from torch import nn
 
 from bevlab.geometry import BEVGrid, pixel_grid
-from bevlab.render.sampling import sample_bev
+from bevlab.render.pixels import RenderedPixels
+from bevlab.render.sampling import bev_coordinates, sample_bev, sample_bev_at
 
 
 class DepthRenderer(nn.Module):
@@ -52,6 +53,20 @@ class DepthRenderer(nn.Module):
         flow: torch.Tensor | None = None,
         tgt_dt: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Rendered (B, S, C, H, W), zero where invalid, and valid (B, S, H, W): the
+        dense layout of ``render_pixels`` (same arguments)."""
+        return self.render_pixels(bev, tgt_depth, tgt_K, T_ref_tgt, T_bev_cam, flow, tgt_dt).dense()
+
+    def render_pixels(
+        self,
+        bev: torch.Tensor,
+        tgt_depth: torch.Tensor,
+        tgt_K: torch.Tensor,
+        T_ref_tgt: torch.Tensor,
+        T_bev_cam: torch.Tensor,
+        flow: torch.Tensor | None = None,
+        tgt_dt: torch.Tensor | None = None,
+    ) -> RenderedPixels:
         """
         Args:
             bev: (B, C, Hb, Wb); tgt_depth: (B, S, H, W) z-depth metres (<= 0: none);
@@ -62,7 +77,8 @@ class DepthRenderer(nn.Module):
                 t + dt is sampled where it was at t, q = p - flow(q) dt (``flow_iterations``
                 fixed-point steps from q = p), so moving objects can stay sharp.
         Returns:
-            rendered (B, S, C, H, W) and valid (B, S, H, W).
+            the valid pixels (with depth, inside the grid and the height band), each
+            sampled on its own sample's BEV: values (C, M).
         """
         B, S, H, W = tgt_depth.shape
         if self.output == "probs":
@@ -81,13 +97,11 @@ class DepthRenderer(nn.Module):
         pts = torch.addcmul(T[..., None, :3, 3], depth[..., None], rays)  # (B, S, N, 3)
         if flow is not None:
             pts = self._displace(pts, flow, tgt_dt)
-        # one BEV per target (a copy of B x S small BEVs): the samples come out as
-        # (B * S, C, H * W), already in the (B, S, C, H, W) layout the losses read
-        C = bev.shape[1]
-        per_target = bev[:, None].expand(B, S, *bev.shape[1:]).reshape(B * S, *bev.shape[1:])
-        vals, valid = sample_bev(per_target, pts.reshape(B * S, H * W, 3), self.grid, self.z_band)
-        valid = valid & (depth.reshape(B * S, -1) > 0)
-        return vals.view(B, S, C, H, W), valid.view(B, S, H, W)
+        uv, valid = bev_coordinates(pts, self.grid, self.z_band)  # (B, S, N, 2), (B, S, N)
+        index = (valid & (depth > 0)).flatten().nonzero().squeeze(1)
+        sample = index // (S * H * W)
+        values = sample_bev_at(bev, uv.reshape(-1, 2)[index], sample)
+        return RenderedPixels(values, index, (B, S, H, W))
 
     def _displace(
         self, pts: torch.Tensor, flow: torch.Tensor, tgt_dt: torch.Tensor
