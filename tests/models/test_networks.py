@@ -7,11 +7,11 @@ import pytest
 import timm
 import torch
 from hydra import compose, initialize_config_dir
-from hydra.utils import instantiate
 
 from bevlab.config import register_resolvers
-from bevlab.geometry import BEVGrid, CameraMount, intrinsics_from_hfov
+from bevlab.geometry import CameraMount, intrinsics_from_hfov
 from bevlab.models.backbones import ImageEncoder
+from bevlab.run import bev_grid, build_model
 
 CONF = str(Path(__file__).resolve().parents[2] / "conf")
 MODELS = ["simple_bev", "skyeye", "lss"]
@@ -21,9 +21,7 @@ register_resolvers()
 def _model(name, *overrides):
     with initialize_config_dir(version_base="1.3", config_dir=CONF):
         cfg = compose("train", overrides=[f"model={name}", "profile=smoke", *overrides])
-    g = cfg.dataset.grid
-    grid = BEVGrid(x=tuple(g.x), y=tuple(g.y), resolution=g.resolution, z=tuple(g.z))
-    return instantiate(cfg.model, _partial_=True)(grid=grid, num_classes=5), grid
+    return build_model(cfg), bev_grid(cfg)
 
 
 @pytest.mark.parametrize("name", MODELS)
@@ -34,7 +32,7 @@ def test_model_maps_image_to_grid_and_trains_every_part(name):
     K = intrinsics_from_hfov(70.0, W, H).expand(2, 3, 3)
     T = CameraMount(height=1.5, pitch=-3.0).T_bev_cam().expand(2, 4, 4)
     out = m(torch.rand(2, 3, H, W), K, T)
-    assert out.shape == (2, 5, *grid.shape)
+    assert out.shape == (2, 14, *grid.shape)  # the nuScenes-like world's 14 classes
     out.square().mean().backward()
     assert not [n for n, p in m.named_parameters() if p.grad is None]
     # residual branches start at zero (zero-init last BN), so judge each part as a whole
