@@ -45,13 +45,12 @@ def mask_dynamic(
     class invalid on non-reference frames (classes compete in one softmax, so a channel
     cannot be left out alone).
     """
-    ref = is_ref
     if multilabel:
-        keep = ref.unsqueeze(1) | ~dynamic.view(1, -1, *([1] * (valid.dim() - 1)))
+        keep = is_ref.unsqueeze(1) | ~dynamic.view(1, -1, *([1] * (valid.dim() - 1)))
         return valid.unsqueeze(1) & keep
     C = dynamic.shape[0]
     labelled_dynamic = dynamic[target.clamp(max=C - 1)] & (target < C)
-    return valid & (ref | ~labelled_dynamic)
+    return valid & (is_ref | ~labelled_dynamic)
 
 
 def flow_smoothness(flow: torch.Tensor) -> torch.Tensor:

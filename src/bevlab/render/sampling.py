@@ -77,16 +77,15 @@ def sample_bev_at(
     if chunks is None:
         on_cpu = bev.device.type == "cpu"
         chunks = max(1, min(torch.get_num_threads(), M // 4096)) if on_cpu else 1
-    T = chunks
-    pad = -M % T
+    pad = -M % chunks
     if pad:
         g = torch.cat([g, g.new_full((pad, 2), -2.0)])
     out = F.grid_sample(
-        atlas.expand(T, -1, -1, -1),
-        g.view(T, 1, -1, 2),
+        atlas.expand(chunks, -1, -1, -1),
+        g.view(chunks, 1, -1, 2),
         mode="bilinear",
         padding_mode="zeros",
         align_corners=False,
     )
-    out = out.view(T, C, -1).permute(1, 0, 2).reshape(C, M + pad)
+    out = out.view(chunks, C, -1).permute(1, 0, 2).reshape(C, M + pad)
     return out[:, :M] if pad else out
