@@ -6,6 +6,7 @@ ckpt_every: 1000
 progress_bar: true
 deterministic: warn      # grid_sample's CUDA backward has no deterministic kernel
 threads: 8
+keep_freed_memory: true   # reuse freed CPU memory instead of unmapping it (bevlab.allocator; speed only)
 vis_every: 1000
 val_every_n_epochs: 1
 strategy: auto

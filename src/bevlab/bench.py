@@ -22,7 +22,11 @@ run (these machines are noisy). Figures so far:
     * a RendBEV training step with volumetric rendering through a density field (m = 32,
       64) against the depth-based step (KITTI-360-like world): time ratio and memory;
     * the default job's training step under bf16 autocast and with the network compiled,
-      against the fp32 eager step (``trainer.precision`` and ``model.compile`` options).
+      against the fp32 eager step (``trainer.precision`` and ``model.compile`` options);
+    * the training step and render+loss with glibc's default allocator (a fresh process)
+      against this run's, which keeps freed memory for reuse as training does by default
+      (``trainer.keep_freed_memory``, ``bevlab.allocator``; ``--allocator glibc`` runs
+      every figure with glibc's default).
 A busy machine (1-minute load above a quarter of the cores before the run) is reported
 in the results and on the console: its figures are not comparable.
 """
@@ -43,6 +47,7 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
+from bevlab.allocator import keep_freed_memory
 from bevlab.data.encodings import atomic_write_bytes
 from bevlab.geometry import BEVGrid, CameraMount, intrinsics_from_hfov
 
@@ -376,6 +381,37 @@ def bench_step_options(device: str, sync, repeats: int = 5) -> dict:
     return out
 
 
+def bench_allocator(device: str) -> dict:
+    """The training step and render+loss at 1 and 8 target frames with glibc's default
+    allocator, in a fresh process (``--allocator glibc --step-only``): what
+    ``trainer.keep_freed_memory=false`` runs; this run keeps freed memory, as training
+    does by default (``bevlab.allocator``)."""
+    r = subprocess.run(
+        [sys.executable, "-m", "bevlab.bench", "--device", device]
+        + ["--allocator", "glibc", "--step-only"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if r.returncode:
+        raise RuntimeError(f"benchmark with glibc's allocator: {r.stderr[-2000:]}")
+    return {f"glibc/{k}": v for k, v in json.loads(r.stdout.strip().splitlines()[-1]).items()}
+
+
+def step_figures(device: str, sync) -> dict:
+    """The figures that the allocator moves most: the training step, render+loss at 1 and
+    8 target frames."""
+    from bevlab.run import bev_grid
+    from bevlab.sweep.trial import compose_train
+
+    cfg = compose_train(["profile=quick"])
+    grid, C = bev_grid(cfg), len(cfg.dataset.class_names)
+    W, H, B = cfg.dataset.world.width, cfg.dataset.world.height, cfg.data.batch_size
+    out = {f"frames_{S}_s": render_loss_cost(grid, C, B, S, H, W, device, sync) for S in (1, 8)}
+    step = bench_training_step(device)
+    return out | {k.split("/")[1]: step[k] for k in ("step/step_s", "step/render_loss_s")}
+
+
 def bench_train_memory(steps: int = 30) -> dict:
     """Peak resident memory (MiB) of ``python src/train.py trainer.max_steps=<steps>`` (the
     default job, quick profile) in its own process, with its evaluation; the peak is
@@ -531,9 +567,22 @@ def main(argv=None) -> None:
     p.add_argument("--device", default="cpu")
     p.add_argument("--out", default="bench/results.json")
     p.add_argument("--one-model", help="name:size, internal: one model's figures as JSON")
+    p.add_argument(
+        "--allocator",
+        choices=("kept", "glibc"),
+        default="kept",
+        help="keep freed memory for reuse as training does (bevlab.allocator), or glibc's default",
+    )
+    p.add_argument("--step-only", action="store_true", help="internal: step_figures as JSON")
     a = p.parse_args(argv)
     if a.device == "cuda" and not torch.cuda.is_available():
         raise SystemExit("--device cuda: no CUDA device is available on this machine")
+    if a.allocator == "kept":
+        keep_freed_memory()
+    if a.step_only:
+        sync = torch.cuda.synchronize if a.device == "cuda" else (lambda: None)
+        print(json.dumps(step_figures(a.device, sync)))
+        return
     if a.one_model:
         name, size = a.one_model.split(":")
         print(json.dumps(bench_one_model(name, size, a.device)))
@@ -545,6 +594,7 @@ def main(argv=None) -> None:
         if a.device == "cuda"
         else platform.processor() or platform.machine(),
         "threads": torch.get_num_threads(),
+        "allocator": a.allocator,
     }
     res.update(bench_world())
     torch.set_num_threads(res["threads"])
@@ -554,6 +604,8 @@ def main(argv=None) -> None:
     res.update(bench_training_step(a.device))
     res.update(bench_volumetric_step(a.device, sync))
     res.update(bench_step_options(a.device, sync))
+    if a.allocator == "kept":
+        res.update(bench_allocator(a.device))
     res.update(bench_train_memory())
     res.update(bench_models(a.device))
     out = Path(a.out)
@@ -585,6 +637,11 @@ def main(argv=None) -> None:
         f"| training step, bf16 autocast / fp32 (trainer.precision=bf16-mixed) | {res['options/bf16_vs_fp32']:.2f}x ({res['options/bf16_step_s']:.2f} vs {res['options/fp32_step_s']:.2f} s) | < 1: it helps |",
         f"| training step, compiled / eager (model.compile=true) | {compiled} | < 1: it helps |",
     ]
+    if "glibc/step_s" in res:
+        lines += [
+            f"| training step, freed memory kept / glibc's default (trainer.keep_freed_memory) | {res['step/step_s'] / res['glibc/step_s']:.2f}x ({res['step/step_s']:.2f} vs {res['glibc/step_s']:.2f} s; render+loss {res['step/render_loss_s']:.3f} vs {res['glibc/render_loss_s']:.3f} s) | < 1: it helps |",
+            f"| render+loss, 8 vs 1 target frames, per frame, glibc's default allocator | {res['glibc/frames_8_s'] / res['glibc/frames_1_s'] / 8:.2f}x linear | |",
+        ]
     if res["machine/busy"]:
         lines.insert(
             0, f"**Busy machine** (1-minute load {res['machine/load_1min']:.1f}): not comparable.\n"

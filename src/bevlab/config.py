@@ -19,6 +19,7 @@ VOLATILE = (
     "data.gen_workers",
     "paths",
     "model.compile",
+    "trainer.keep_freed_memory",
 )
 
 

@@ -15,6 +15,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from rich.console import Console
 from rich.table import Table
 
+from bevlab.allocator import keep_freed_memory
 from bevlab.config import overrides_hash
 from bevlab.data.datamodule import (
     MODES,
@@ -456,6 +457,14 @@ def field_dir(stage: DictConfig) -> Path:
     return stable_dir(stage, "field", ("dataset", "field", "optim"))
 
 
+def configure_process(trainer: DictConfig) -> None:
+    """This process' CPU threads (``trainer.threads``) and allocator
+    (``trainer.keep_freed_memory``: ``bevlab.allocator``); speed only, never results."""
+    torch.set_num_threads(trainer.get("threads", torch.get_num_threads()))
+    if trainer.get("keep_freed_memory", False):
+        keep_freed_memory()
+
+
 def make_trainer(
     cfg: DictConfig, run_dir: Path, timer: StepTimer, callbacks: list | None = None
 ) -> L.Trainer:
@@ -520,7 +529,7 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
         return train_density(cfg, run_dir, callbacks)
     t_start = time.time()
     L.seed_everything(cfg.seed, workers=True)
-    torch.set_num_threads(cfg.trainer.get("threads", torch.get_num_threads()))
+    configure_process(cfg.trainer)
     mode = cfg.mode
     dm = build_datamodule(cfg, mode)
     dm.prepare_data()
@@ -592,7 +601,7 @@ def train_density(cfg: DictConfig, run_dir: Path, callbacks: list | None = None)
     the val split (``val/depth/abs_rel``, ``rmse``, ``delta1``); writes metrics.json."""
     t_start = time.time()
     L.seed_everything(cfg.seed, workers=True)
-    torch.set_num_threads(cfg.trainer.get("threads", torch.get_num_threads()))
+    configure_process(cfg.trainer)
     dm = build_datamodule(cfg, "density")
     dm.prepare_data()
     dm.setup("fit")
