@@ -181,31 +181,32 @@ def bev_truth(
         & (px[:, 1] < rig.height - 0.5)
     )
 
-    # visibility: the first solid on the segment camera -> surface point is the occupant
     has_occ = occ_mat >= 0
-    target_z = torch.where(has_occ, torch.minimum(occ_top, ground_z + 50.0) - 0.05, ground_z + 0.02)
-    target = torch.cat([xy, target_z[:, None]], 1)
-    visible = torch.zeros(len(xy), dtype=torch.bool)
-    idx = torch.nonzero(fov).flatten()
-    if len(idx):
-        tt, hit_inst = first_solid(
-            T_world_cam,
-            rig.K(),
-            rig.width,
-            rig.height,
-            target[idx],
-            boxes,
-            inst,
-            town.spheres,
-            town.sphere_instance,
-        )
-        vis = (tt >= 1.0 - 1e-3) | (has_occ[idx] & (hit_inst == occ_inst[idx]))
-        visible[idx] = vis
-
     if scheme.occlusion_rule == "pon":
         if depth is None:
             raise ValueError("the 'pon' occlusion rule needs the rendered depth map")
         visible = _reach(depth, rig, grid, cells, px[:, 0]) & fov
+    else:
+        # the first solid on the segment camera -> surface point is the occupant
+        target_z = torch.where(
+            has_occ, torch.minimum(occ_top, ground_z + 50.0) - 0.05, ground_z + 0.02
+        )
+        target = torch.cat([xy, target_z[:, None]], 1)
+        visible = torch.zeros(len(xy), dtype=torch.bool)
+        idx = torch.nonzero(fov).flatten()
+        if len(idx):
+            tt, hit_inst = first_solid(
+                T_world_cam,
+                rig.K(),
+                rig.width,
+                rig.height,
+                target[idx],
+                boxes,
+                inst,
+                town.spheres,
+                town.sphere_instance,
+            )
+            visible[idx] = (tt >= 1.0 - 1e-3) | (has_occ[idx] & (hit_inst == occ_inst[idx]))
 
     lut = scheme.material_bev_lut()  # (n_mat, C)
     occ_rows = torch.where(

@@ -162,15 +162,15 @@ def ray_ground(town: Town, origin: torch.Tensor, dirs: torch.Tensor, t_max: floa
     Converges for the gentle slopes of the world; rays that do not descend, or that
     would hit beyond t_max (in ray parameter units), get inf. Returns t (N,).
     """
-    dz = dirs[:, 2]
-    down = dz < -1e-6
-    safe_dz = torch.where(down, dz, torch.full_like(dz, -1.0))
-    t = (town.ground_height(origin[:2]) - origin[2]) / safe_dz
+    down = torch.nonzero(dirs[:, 2] < -1e-6).flatten()  # only these can meet the ground
+    dz, dxy = dirs[down, 2], dirs[down, :2]
+    t = (town.ground_height(origin[:2]) - origin[2]) / dz
     for _ in range(iters):
-        p = origin[:2] + t.clamp(0, t_max)[:, None] * dirs[:, :2]
-        t = (town.ground_height(p) - origin[2]) / safe_dz
-    ok = down & (t > 0) & (t < t_max)
-    return torch.where(ok, t, torch.full_like(t, torch.inf))
+        p = origin[:2] + t.clamp(0, t_max)[:, None] * dxy
+        t = (town.ground_height(p) - origin[2]) / dz
+    out = torch.full((len(dirs),), torch.inf)
+    out[down] = torch.where((t > 0) & (t < t_max), t, torch.full_like(t, torch.inf))
+    return out
 
 
 def cast(
