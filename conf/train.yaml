@@ -21,6 +21,8 @@ init_ckpt: null          # finetune: the checkpoint to start from
 seed: 0
 model:
   compile: false         # torch.compile the network's forward in place (see README, Performance)
+loss:
+  compile: true          # torch.compile each loss term (fused elementwise kernels; see README, Performance)
 optim:
   lr: 2e-3
   weight_decay: 1e-4

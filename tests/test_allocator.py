@@ -6,7 +6,7 @@ from pathlib import Path
 
 import torch
 
-from bevlab.allocator import keep_freed_memory
+from bevlab.allocator import keep_freed_memory, release_freed_memory
 from bevlab.config import config_hash
 from bevlab.sweep.trial import compose_train
 
@@ -25,11 +25,21 @@ def faults_per_step(steps: int = 8, mib: tuple[int, ...] = (40, 56, 48)) -> list
     return faults
 
 
+def rss_mib() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * resource.getpagesize() / 2**20
+
+
 def default_then_kept() -> None:
-    """In a fresh process: the faults with glibc's default allocator, then kept."""
+    """In a fresh process: the faults with glibc's default allocator, then kept, and the
+    resident memory before and after the kept memory is released."""
     default = faults_per_step()
     applied = keep_freed_memory()
-    print(json.dumps({"default": default, "applied": applied, "kept": faults_per_step()}))
+    kept = faults_per_step()
+    held = rss_mib()
+    released = release_freed_memory()
+    r = {"default": default, "applied": applied, "kept": kept, "released": released}
+    print(json.dumps(r | {"rss_held": held, "rss_released": rss_mib()}))
 
 
 def test_kept_memory_is_reused_without_page_faults():
@@ -45,6 +55,18 @@ def test_kept_memory_is_reused_without_page_faults():
     # the heap grows in the first steps (and again now and then, fragmented by small
     # allocations), then serves the steps from memory it has mapped already
     assert sum(r["kept"][1:]) < sum(r["default"][1:]) / 5
+    # what the heap kept (at least the 2 x 56 MiB of a step's largest pair) goes back
+    assert r["released"] and r["rss_held"] - r["rss_released"] > 100
+
+
+def test_peak_memory_is_the_runs_own_not_its_parents():
+    from bevlab.run import peak_memory
+
+    held = torch.ones(512 * 2**18)  # this process holds 512 MiB, touched
+    code = "from bevlab.run import peak_memory; print(peak_memory()['peak_rss_mib'])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert float(out.stdout) < peak_memory()["peak_rss_mib"] - 400
+    del held
 
 
 def test_allocator_setting_does_not_change_the_run():

@@ -48,3 +48,19 @@ def test_a_compiled_network_is_the_same_run_with_the_same_checkpoint_keys():
     eager, compiled = build_model(eager_cfg), build_model(compiled_cfg)
     assert compiled._compiled_call_impl is not None and eager._compiled_call_impl is None
     assert list(compiled.state_dict()) == list(eager.state_dict())
+
+
+def test_compiled_loss_terms_are_the_same_run():
+    from bevlab.config import config_hash
+    from bevlab.run import build_task
+    from bevlab.sweep.trial import compose_train
+
+    assert compose_train(["profile=quick"]).loss.compile is True
+    eager_cfg = compose_train(["profile=smoke"])
+    compiled_cfg = compose_train(["profile=smoke", "loss.compile=true"])
+    assert eager_cfg.loss.compile is False  # tests run eager: compiling costs seconds
+    assert config_hash(compiled_cfg) == config_hash(eager_cfg)
+    eager, compiled = build_task(eager_cfg, "rendbev"), build_task(compiled_cfg, "rendbev")
+    assert all(t._compiled_call_impl is not None for t in compiled.loss_terms.values())
+    assert all(t._compiled_call_impl is None for t in eager.loss_terms.values())
+    assert list(compiled.state_dict()) == list(eager.state_dict())

@@ -9,4 +9,4 @@ job:
   chdir: false
   config:
     override_dirname:
-      exclude_keys: [trainer.progress_bar, data.num_workers, data.gen_workers, paths.output_dir, paths.cache_dir, model.compile, trainer.keep_freed_memory]
+      exclude_keys: [trainer.progress_bar, data.num_workers, data.gen_workers, paths.output_dir, paths.cache_dir, model.compile, loss.compile, trainer.keep_freed_memory]

@@ -15,6 +15,8 @@ trainer:
   max_steps: 4
   ckpt_every: 2
   progress_bar: false
+loss:
+  compile: false      # compiling costs seconds a run: tests run eager
 data:
   batch_size: 2
   num_workers: 0

@@ -23,13 +23,24 @@ M_TRIM_THRESHOLD, M_MMAP_MAX = -1, -4  # glibc's malloc.h
 KEPT = {M_TRIM_THRESHOLD: 1 << 30, M_MMAP_MAX: 0}
 
 
+def _glibc() -> ctypes.CDLL | None:
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c"))
+        libc.gnu_get_libc_version  # noqa: B018 (only glibc has it)
+    except (OSError, AttributeError, TypeError):
+        return None
+    return libc
+
+
 def keep_freed_memory() -> bool:
     """Keep freed memory for reuse, in this process and the worker processes it forks
     later. False where the C library is not glibc (the allocator is then left as it is)."""
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c"))
-        mallopt = libc.mallopt
-        libc.gnu_get_libc_version  # noqa: B018 (only glibc has it)
-    except (OSError, AttributeError, TypeError):
-        return False
-    return all(mallopt(param, value) == 1 for param, value in KEPT.items())
+    libc = _glibc()
+    return libc is not None and all(libc.mallopt(p, v) == 1 for p, v in KEPT.items())
+
+
+def release_freed_memory() -> bool:
+    """Give the freed memory the heap holds back to the OS now (``malloc_trim``), e.g.
+    before measuring what a computation maps. False where the C library is not glibc."""
+    libc = _glibc()
+    return libc is not None and libc.malloc_trim(0) in (0, 1)

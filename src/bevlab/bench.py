@@ -21,8 +21,9 @@ run (these machines are noisy). Figures so far:
       linear; fixed overheads make it smaller);
     * a RendBEV training step with volumetric rendering through a density field (m = 32,
       64) against the depth-based step (KITTI-360-like world): time ratio and memory;
-    * the default job's training step under bf16 autocast and with the network compiled,
-      against the fp32 eager step (``trainer.precision`` and ``model.compile`` options);
+    * the default job's training step (loss terms compiled) with them eager, under bf16
+      autocast and with the network compiled too, against the default fp32 step
+      (``loss.compile``, ``trainer.precision`` and ``model.compile`` options);
     * the training step and render+loss with glibc's default allocator (a fresh process)
       against this run's, which keeps freed memory for reuse as training does by default
       (``trainer.keep_freed_memory``, ``bevlab.allocator``; ``--allocator glibc`` runs
@@ -47,7 +48,7 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
-from bevlab.allocator import keep_freed_memory
+from bevlab.allocator import keep_freed_memory, release_freed_memory
 from bevlab.data.encodings import atomic_write_bytes
 from bevlab.geometry import BEVGrid, CameraMount, intrinsics_from_hfov
 
@@ -155,7 +156,7 @@ def bench_lifting(device: str, sync) -> dict:
 
 def render_loss_cost(grid, C, B, S, H, W, device, sync, renderer=None, repeats=5) -> float:
     """Median s of rendering a random BEV (B, C) into S targets of H x W, a balanced BCE on
-    the result and its backward: the RendBEV work that is not the network."""
+    the result (eager) and its backward: the RendBEV work that is not the network."""
     from bevlab.losses import BalancedBCE
     from bevlab.render import DepthRenderer
     from bevlab.render.pixels import RenderedPixels
@@ -324,10 +325,11 @@ def bench_volumetric_step(device: str, sync) -> dict:
 
 def bench_step_options(device: str, sync, repeats: int = 5) -> dict:
     """The default job's training step (forward, render+loss, backward, optimiser; one
-    cached batch) as it is (fp32, eager), under bf16 autocast (what
-    ``trainer.precision=bf16-mixed`` runs) and with the network compiled
+    cached batch) as it runs by default (fp32, the network eager, the loss terms compiled)
+    against the loss terms eager (``loss.compile=false``), under bf16 autocast (what
+    ``trainer.precision=bf16-mixed`` runs) and with the network compiled too
     (``model.compile=true``), timed interleaved so that the ratios share the machine's
-    state; the compiled network's first step (compilation included) is reported apart."""
+    state; each variant's first step (compilation included) is reported apart."""
     from bevlab.run import build_datamodule, build_task
     from bevlab.sweep.trial import compose_train
 
@@ -338,10 +340,9 @@ def bench_step_options(device: str, sync, repeats: int = 5) -> dict:
     batch = next(iter(dm.train_dataloader()))
     batch = {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
 
-    def stepper(compiled: bool, bf16: bool):
-        task = build_task(cfg, "rendbev").to(device).train()
-        if compiled:
-            task.model.compile()
+    def stepper(overrides: list[str], bf16: bool = False):
+        task = build_task(compose_train(["profile=quick", *overrides]), "rendbev")
+        task = task.to(device).train()
         opt = torch.optim.AdamW([p for p in task.parameters() if p.requires_grad], 1e-4)
 
         def step():
@@ -355,20 +356,21 @@ def bench_step_options(device: str, sync, repeats: int = 5) -> dict:
         return step
 
     steps = {
-        "fp32": stepper(False, False),
-        "bf16": stepper(False, True),
-        "compiled": stepper(True, False),
+        "fp32": stepper([]),
+        "eager_loss": stepper(["loss.compile=false"]),
+        "bf16": stepper([], bf16=True),
+        "compiled": stepper(["model.compile=true"]),
     }
-    t0 = time.perf_counter()
-    try:
-        steps["compiled"]()
-        out = {"options/compile_first_step_s": time.perf_counter() - t0}
-    except Exception as e:  # inductor needs a C++ compiler (CPU) or Triton (CUDA)
-        out = {"options/compile_error": f"{type(e).__name__}: {str(e)[:200]}"}
-        del steps["compiled"]
+    out = {}
+    for name in list(steps):
+        t0 = time.perf_counter()
+        try:
+            steps[name]()  # warm-up, and compilation where there is any
+            out[f"options/{name}_first_step_s"] = time.perf_counter() - t0
+        except Exception as e:  # inductor needs a C++ compiler (CPU) or Triton (CUDA)
+            out[f"options/{name}_error"] = f"{type(e).__name__}: {str(e)[:200]}"
+            del steps[name]
     times = {name: [] for name in steps}
-    for step in steps.values():
-        step()  # warm-up
     for _ in range(repeats):
         for name, step in steps.items():
             t = time.perf_counter()
@@ -414,8 +416,9 @@ def step_figures(device: str, sync) -> dict:
 
 def bench_train_memory(steps: int = 30) -> dict:
     """Peak resident memory (MiB) of ``python src/train.py trainer.max_steps=<steps>`` (the
-    default job, quick profile) in its own process, with its evaluation; the peak is
-    reached in the first steps and the evaluation, not later."""
+    default job, quick profile) in its own process, with its evaluation, as its
+    metrics.json reports it (``run.peak_memory``: the child's own high-water mark; the
+    ``ru_maxrss`` that ``wait4`` gives would count this process' memory at the fork)."""
     import tempfile
 
     from bevlab.config import CONF_DIR
@@ -433,10 +436,10 @@ def bench_train_memory(steps: int = 30) -> dict:
             stderr=subprocess.PIPE,
             cwd=CONF_DIR.parent,
         )
-        _, status, usage = os.wait4(p.pid, 0)
-        if os.waitstatus_to_exitcode(status):
+        if p.wait():
             raise RuntimeError(f"benchmark of src/train.py: {p.stderr.read().decode()[-2000:]}")
-    return {"train/peak_rss_mib": usage.ru_maxrss / 1024, "train/target_peak_rss_mib": 4096}
+        peak = json.loads((Path(tmp) / "run" / "metrics.json").read_text())["peak_rss_mib"]
+    return {"train/peak_rss_mib": peak, "train/target_peak_rss_mib": 4096}
 
 
 def machine_load() -> dict:
@@ -459,11 +462,14 @@ def rss_mib() -> float:
 
 def peak_rss_rise(fn, interval: float = 0.001) -> float:
     """The highest rise (MiB) of the resident set over its value before ``fn()``, polled
-    every ``interval`` seconds by a thread while ``fn`` runs (torch ops release the GIL)."""
+    every ``interval`` seconds by a thread while ``fn`` runs (torch ops release the GIL).
+    The memory the allocator keeps (``bevlab.allocator``) is given back first, so that
+    ``fn`` maps what it needs anew."""
     import gc
     import threading
 
     gc.collect()
+    release_freed_memory()
     base, peak, done = rss_mib(), [0.0], threading.Event()
 
     def poll():
@@ -610,12 +616,15 @@ def main(argv=None) -> None:
     res.update(bench_models(a.device))
     out = Path(a.out)
     atomic_write_bytes(out, json.dumps(res, indent=1).encode())
-    compiled = (
-        f"{res['options/compiled_vs_fp32']:.2f}x ({res['options/compiled_step_s']:.2f} s; "
-        f"first step {res['options/compile_first_step_s']:.0f} s)"
-        if "options/compiled_vs_fp32" in res
-        else f"failed: {res['options/compile_error']}"
-    )
+
+    def option(name: str) -> str:
+        if f"options/{name}_vs_fp32" not in res:
+            return f"failed: {res[f'options/{name}_error']}"
+        return (
+            f"{res[f'options/{name}_vs_fp32']:.2f}x ({res[f'options/{name}_step_s']:.2f} vs "
+            f"{res['options/fp32_step_s']:.2f} s; first step {res[f'options/{name}_first_step_s']:.0f} s)"
+        )
+
     lines = [
         "| figure | value | target |",
         "|---|---|---|",
@@ -634,8 +643,9 @@ def main(argv=None) -> None:
         f"| volumetric, 64 vs 16 samples, per sample | {res['scaling/volumetric_vs_linear']:.2f}x linear ({res['scaling/volumetric_slope_s_per_sample'] * 1000:.1f} ms/sample) | <= 1.2 |",
         f"| RendBEV step, volumetric (field, m=32) / depth-based | {res['volstep/volumetric_32_vs_depth']:.1f}x ({res['volstep/volumetric_32_s']:.2f} vs {res['volstep/depth_s']:.2f} s; memory {res['volstep/volumetric_32_mib']:.0f} vs {res['volstep/depth_mib']:.0f} MiB) | thesis: about 8x |",
         f"| RendBEV step, volumetric (field, m=64) / depth-based | {res['volstep/volumetric_64_vs_depth']:.1f}x ({res['volstep/volumetric_64_s']:.2f} s; memory {res['volstep/volumetric_64_mib']:.0f} MiB) | |",
-        f"| training step, bf16 autocast / fp32 (trainer.precision=bf16-mixed) | {res['options/bf16_vs_fp32']:.2f}x ({res['options/bf16_step_s']:.2f} vs {res['options/fp32_step_s']:.2f} s) | < 1: it helps |",
-        f"| training step, compiled / eager (model.compile=true) | {compiled} | < 1: it helps |",
+        f"| training step, loss terms eager / compiled (loss.compile=false; default true) | {option('eager_loss')} | > 1: compiling helps |",
+        f"| training step, bf16 autocast / fp32 (trainer.precision=bf16-mixed) | {option('bf16')} | < 1: it helps |",
+        f"| training step, network compiled / eager (model.compile=true) | {option('compiled')} | < 1: it helps |",
     ]
     if "glibc/step_s" in res:
         lines += [

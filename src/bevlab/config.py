@@ -12,13 +12,14 @@ from omegaconf import DictConfig, OmegaConf
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 
 # keys that may differ between a run and its resumption (they do not change results;
-# a compiled forward computes what the eager one does, up to float rounding)
+# a compiled forward or loss computes what the eager one does, up to float rounding)
 VOLATILE = (
     "trainer.progress_bar",
     "data.num_workers",
     "data.gen_workers",
     "paths",
     "model.compile",
+    "loss.compile",
     "trainer.keep_freed_memory",
 )
 

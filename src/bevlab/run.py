@@ -192,6 +192,11 @@ def build_task(cfg: DictConfig, mode: str, init_ckpt: str | None = None) -> BEVT
         name: instantiate(t.term, _partial_=True)(num_classes=C)
         for name, t in cfg.loss.terms.items()
     }
+    if cfg.loss.get("compile", False):
+        # one kernel a term instead of a pass over the rendered pixels per operation; the
+        # pixel count changes every batch: dynamic shapes, compiled once
+        for term in terms.values():
+            term.compile(dynamic=True)
     weights = {name: float(t.weight) for name, t in cfg.loss.terms.items()}
     return BEVTask(
         model,
@@ -643,8 +648,15 @@ def train_density(cfg: DictConfig, run_dir: Path, callbacks: list | None = None)
 
 def peak_memory() -> dict[str, float]:
     """High-water marks of this process: resident memory (MiB) and, on CUDA, the memory
-    allocated by torch (MiB)."""
-    out = {"peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
+    allocated by torch (MiB). The resident peak is Linux's VmHWM: ``getrusage``'s
+    ``ru_maxrss`` also counts the parent's memory at the fork that started this process
+    (a run started by a large process, e.g. a sweep or the benchmarks, read as large)."""
+    try:
+        with open("/proc/self/status") as f:
+            hwm = next(int(line.split()[1]) for line in f if line.startswith("VmHWM:"))
+    except (OSError, StopIteration):  # not Linux
+        hwm = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    out = {"peak_rss_mib": round(hwm / 1024, 1)}  # both in KiB
     if torch.cuda.is_available():
         out["peak_gpu_mib"] = round(torch.cuda.max_memory_allocated() / 2**20, 1)
     return out

@@ -71,6 +71,7 @@ def test_train_smoke_writes_metrics_and_resumes(shared):
         ["renderer=volumetric_world", "renderer.samples=4"],
         ["model.view_transformer.frame=camera"],
         ["trainer.precision=bf16-mixed"],
+        ["loss.compile=true", "trainer.precision=bf16-mixed"],
     ],
 )
 def test_configs_run_on_smoke(shared, overrides):

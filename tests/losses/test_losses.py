@@ -34,3 +34,40 @@ def test_weighted_ce_checks_weight_length():
 
     with pytest.raises(ValueError, match="expected 3 weights"):
         WeightedCE(3, class_weights=[1.0, 2.0])
+
+
+def test_compiled_terms_equal_eager_at_every_pixel_count_and_follow_new_counts():
+    """What ``loss.compile=true`` runs: each term compiled once with dynamic shapes; the
+    rendered pixel count M changes every batch."""
+    C = 4
+    make = {
+        "bce": lambda: BalancedBCE(C),
+        "ce": lambda: WeightedCE(C, class_weights=[1.0, 2.0, 0.5, 1.5]),
+        "dice": lambda: Dice(C, multilabel=True),
+    }
+    for name, new in make.items():
+        eager, compiled = new(), new()
+        compiled.compile(dynamic=True)
+        for M in (3000, 4100):
+            logits = torch.randn(1, C, M, requires_grad=True)
+            if name == "ce":
+                target = torch.randint(0, C, (1, M))
+                target[0, :50] = 255  # ignored
+            else:
+                target = torch.rand(1, C, M) > 0.7
+            valid = torch.rand(1, M) > 0.2
+            a = eager(logits, target, valid)
+            (ga,) = torch.autograd.grad(a, logits)
+            b = compiled(logits, target, valid)
+            (gb,) = torch.autograd.grad(b, logits)
+            assert torch.allclose(a, b, rtol=1e-5), name
+            assert torch.allclose(ga, gb, rtol=1e-4, atol=1e-9), name
+    # class weights estimated after compilation reach the compiled term
+    eager, compiled = BalancedBCE(C), BalancedBCE(C)
+    compiled.compile(dynamic=True)
+    logits, target = torch.randn(1, C, 2000), torch.rand(1, C, 2000) > 0.9
+    valid = torch.ones(1, 2000, dtype=torch.bool)
+    compiled(logits, target, valid)
+    for term in (eager, compiled):
+        term.set_counts(torch.tensor([10.0, 20, 30, 40]), torch.tensor([1000.0, 50, 30, 10]))
+    assert torch.allclose(eager(logits, target, valid), compiled(logits, target, valid), rtol=1e-5)

@@ -14,6 +14,7 @@ import time
 import lightning as L
 import torch
 from torch import nn
+from torch._dynamo.exc import BackendCompilerFailed
 
 from bevlab.data.datamodule import report_skipped
 from bevlab.lit.checkpointing import load_prefixed_weights
@@ -152,7 +153,13 @@ class BEVTask(L.LightningModule):
                 )
         else:
             pred, target, valid = bev, batch["bev_target"], batch["bev_valid"]
-        out = {name: term(pred, target, valid) for name, term in self.loss_terms.items()}
+        try:
+            out = {name: term(pred, target, valid) for name, term in self.loss_terms.items()}
+        except BackendCompilerFailed as e:
+            raise RuntimeError(
+                "loss.compile=true: compiling the loss terms failed (torch.compile needs a "
+                "C++ compiler on the CPU, Triton on CUDA); set loss.compile=false to run them eager"
+            ) from e
         if flow is not None:
             out["flow_smoothness"] = flow_smoothness(flow)
         self.timing["forward"] += t1 - t0
