@@ -263,3 +263,23 @@ def test_visualiser_renders_with_every_input_the_renderer_reads(shared, override
     run.mkdir()
     train(_cfg(run, [*overrides, "trainer.vis_every=2"]), run)
     assert list(run.glob("**/vis/step_000002.png"))  # the run's, or its RendBEV stage's
+
+
+def test_a_loss_term_that_cannot_be_compiled_names_the_key(shared):
+    from torch._dynamo.exc import BackendCompilerFailed
+
+    from bevlab.run import build_task
+
+    cfg = _cfg(shared / "a")
+    dm = build_datamodule(cfg, "rendbev")
+    dm.prepare_data()
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    task = build_task(cfg, "rendbev")
+
+    def no_compiler(*args):  # what torch.compile raises without a C++ compiler
+        raise BackendCompilerFailed("inductor", RuntimeError("no C++ compiler"), None)
+
+    task.loss_terms["bce"].forward = no_compiler
+    with pytest.raises(RuntimeError, match="set loss.compile=false"):
+        task.training_step(batch, 0)
