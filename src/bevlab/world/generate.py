@@ -15,6 +15,7 @@ from pathlib import Path
 import torch
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from bevlab.allocator import keep_freed_memory
 from bevlab.world.sequence import render_sequence
 from bevlab.world.spec import DatasetSpec
 from bevlab.world.town import Town
@@ -25,6 +26,7 @@ def _render_town(
     spec: DatasetSpec, root: str, split: str, town_idx: int, todo: list[tuple[int, str]]
 ) -> int:
     torch.set_num_threads(1)
+    keep_freed_memory()  # as training's processes (bevlab.allocator)
     town = Town.generate(spec.town_seed(split, town_idx), spec.world)
     for q, seq_id in todo:
         write_sequence(Path(root), spec, render_sequence(spec, town, q, seq_id))
