@@ -246,6 +246,13 @@ def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
     assert len(csv) == 1 + 16 and csv[0].startswith("method,source,Road,Sidew.")
     for fig in ("label_fraction.png", "viewpoints.png", "qualitative.png"):
         assert (tmp_path / "reports" / "smoke" / fig).stat().st_size > 1000
+    # each run's peak memory is its own (its metrics.json), not this process' at the fork
+    records = list(tmp_path.rglob("report_run.json"))
+    assert len(records) == 2
+    for rec in records:
+        m = json.loads((rec.parent / "metrics.json").read_text())
+        peaks = [v for k, v in m.items() if k.endswith("peak_rss_mib")]
+        assert json.loads(rec.read_text())["peak_rss_mib"] == max(peaks) > 0
     assert main(args) == 0
     assert "2 finished before, 0 to run" in capsys.readouterr().out
     md2 = (tmp_path / "reports" / "smoke" / "tables.md").read_text()

@@ -141,14 +141,15 @@ def execute(job: Job) -> dict:
     ]
     t0 = time.time()
     with open(job.run_dir / "train.log", "w") as log:
-        p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=CONF_DIR.parent)
-        _, status, usage = os.wait4(p.pid, 0)
-    p.returncode = os.waitstatus_to_exitcode(status)
+        returncode = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=CONF_DIR.parent)
+    # the run's own high-water mark (each stage's, in its metrics.json): the ru_maxrss of
+    # a child also counts this process' memory at the fork
+    peaks = [v for k, v in (job.metrics() or {}).items() if k.endswith("peak_rss_mib")]
     rec = {
         "command": " ".join(["python src/train.py", *job.overrides]),
-        "returncode": p.returncode,
+        "returncode": returncode,
         "wall_time_s": round(time.time() - t0, 1),
-        "peak_rss_mib": round(usage.ru_maxrss / 1024, 1),  # Linux: KiB
+        "peak_rss_mib": max(peaks) if peaks else None,
         "hardware": hardware(),
         "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
