@@ -64,3 +64,21 @@ def test_compiled_loss_terms_are_the_same_run():
     assert all(t._compiled_call_impl is not None for t in compiled.loss_terms.values())
     assert all(t._compiled_call_impl is None for t in eager.loss_terms.values())
     assert list(compiled.state_dict()) == list(eager.state_dict())
+
+
+def test_keys_left_out_of_the_run_directory_are_left_out_of_its_hash():
+    """Hydra's ``exclude_keys`` (the run directory) and ``config.VOLATILE`` (the config hash
+    and the resume check) must agree: a key in only one of them either moves a run to a new
+    directory when it is switched, or stops its resumption as 'another configuration'."""
+    from hydra import compose, initialize_config_dir
+
+    from bevlab.config import CONF_DIR, VOLATILE, register_resolvers
+
+    register_resolvers()
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONF_DIR)):
+        cfg = compose("train", return_hydra_config=True)
+    excluded = set(cfg.hydra.job.config.override_dirname.exclude_keys)
+    assert all(any(k == v or k.startswith(v + ".") for v in VOLATILE) for k in excluded)
+    # paths: only those that hold outputs and caches name no run (a data root does)
+    assert {v for v in VOLATILE if v != "paths"} <= excluded
+    assert {"paths.output_dir", "paths.cache_dir"} <= excluded
