@@ -7,6 +7,7 @@ from pathlib import Path
 import torch
 
 from bevlab.allocator import keep_freed_memory, release_freed_memory
+from bevlab.bench import rss_mib
 from bevlab.config import config_hash
 from bevlab.sweep.trial import compose_train
 
@@ -23,11 +24,6 @@ def faults_per_step(steps: int = 8, mib: tuple[int, ...] = (40, 56, 48)) -> list
             del x, y
         faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
     return faults
-
-
-def rss_mib() -> float:
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * resource.getpagesize() / 2**20
 
 
 def default_then_kept() -> None:

@@ -154,6 +154,16 @@ def bench_lifting(device: str, sync) -> dict:
     }
 
 
+def quick_render_sizes() -> tuple:
+    """(grid, classes C, batch B, target H, W) of the default job at the quick profile."""
+    from bevlab.run import bev_grid
+    from bevlab.sweep.trial import compose_train
+
+    cfg = compose_train(["profile=quick"])
+    w = cfg.dataset.world
+    return bev_grid(cfg), len(cfg.dataset.class_names), cfg.data.batch_size, w.height, w.width
+
+
 def render_loss_cost(grid, C, B, S, H, W, device, sync, renderer=None, repeats=5) -> float:
     """Median s of rendering a random BEV (B, C) into S targets of H x W, a balanced BCE on
     the result (eager) and its backward: the RendBEV work that is not the network."""
@@ -184,12 +194,8 @@ def render_loss_cost(grid, C, B, S, H, W, device, sync, renderer=None, repeats=5
 
 def bench_scaling(device: str, sync) -> dict:
     from bevlab.render import StepDensity, VolumetricRenderer
-    from bevlab.run import bev_grid
-    from bevlab.sweep.trial import compose_train
 
-    cfg = compose_train(["profile=quick"])
-    grid, C = bev_grid(cfg), len(cfg.dataset.class_names)
-    W, H, B = cfg.dataset.world.width, cfg.dataset.world.height, cfg.data.batch_size
+    grid, C, B, H, W = quick_render_sizes()
     frames = {S: render_loss_cost(grid, C, B, S, H, W, device, sync) for S in (1, 3, 8)}
     pixels = {f: render_loss_cost(grid, C, B, 2, f * H, f * W, device, sync) for f in (1, 2)}
     vol = {
@@ -403,12 +409,7 @@ def bench_allocator(device: str) -> dict:
 def step_figures(device: str, sync) -> dict:
     """The figures that the allocator moves most: the training step, render+loss at 1 and
     8 target frames."""
-    from bevlab.run import bev_grid
-    from bevlab.sweep.trial import compose_train
-
-    cfg = compose_train(["profile=quick"])
-    grid, C = bev_grid(cfg), len(cfg.dataset.class_names)
-    W, H, B = cfg.dataset.world.width, cfg.dataset.world.height, cfg.data.batch_size
+    grid, C, B, H, W = quick_render_sizes()
     out = {f"frames_{S}_s": render_loss_cost(grid, C, B, S, H, W, device, sync) for S in (1, 8)}
     step = bench_training_step(device)
     return out | {k.split("/")[1]: step[k] for k in ("step/step_s", "step/render_loss_s")}
