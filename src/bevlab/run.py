@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import resource
 import time
+import warnings
 from pathlib import Path
 
 import lightning as L
@@ -31,7 +32,7 @@ from bevlab.data.synthetic import TargetConfig, check_label_fraction
 from bevlab.data.vssim import viewpoint_name
 from bevlab.geometry import BEVGrid
 from bevlab.lit.callbacks import StepTimer, Visualiser
-from bevlab.lit.checkpointing import AtomicCheckpointIO, SaveOnInterrupt
+from bevlab.lit.checkpointing import AtomicCheckpointIO, LastCheckpoint, SaveOnInterrupt
 from bevlab.lit.density_task import DensityFieldTask
 from bevlab.lit.task import BEVTask
 from bevlab.losses import count_multiclass, count_multilabel
@@ -39,6 +40,8 @@ from bevlab.losses.motion import dynamic_class_mask
 from bevlab.metrics import MaskedIoU
 from bevlab.models.baselines import IPM, DepthUnprojection
 from bevlab.models.heads import FlowHead
+from bevlab.results import BadMetrics, read_metrics
+from bevlab.run_lock import hold_run_dir
 
 
 def bev_grid(cfg: DictConfig) -> BEVGrid:
@@ -131,6 +134,15 @@ def check_job(cfg: DictConfig) -> None:
     naming the config key and what was expected."""
     if cfg.mode not in MODES:
         raise ValueError(f"mode: expected one of {MODES}, got '{cfg.mode}'")
+    if cfg.model.get("baseline") is not None:
+        raise ValueError(
+            f"model={cfg.model.baseline}: a non-learned baseline has nothing to train; "
+            f"evaluate it with 'python src/eval.py model={cfg.model.baseline}'"
+        )
+    for key in ("trainer.max_steps", "trainer.ckpt_every", "data.batch_size"):
+        value = OmegaConf.select(cfg, key)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            raise ValueError(f"{key}: expected an integer >= 1, got {value!r}")
     grid = bev_grid(cfg)
     TargetConfig(**OmegaConf.to_container(cfg.ablation.targets, resolve=True))
     check_label_fraction(cfg.ablation.label_fraction)
@@ -147,8 +159,17 @@ def check_job(cfg: DictConfig) -> None:
         value = OmegaConf.select(cfg, key, default="stop")
         if value not in allowed:
             raise ValueError(f"{key}: expected one of {allowed}, got '{value}'")
-    for t in cfg.loss.terms.values():
-        instantiate(t.term, _partial_=True)(num_classes=len(names))
+    for name, t in cfg.loss.terms.items():
+        term = instantiate(t.term, _partial_=True)(num_classes=len(names))
+        kind = getattr(term, "multilabel", None)
+        if kind is not None and kind != cfg.dataset.multilabel:
+            labels = "multilabel" if cfg.dataset.multilabel else "multiclass"
+            raise ValueError(
+                f"loss.terms.{name}: {type(term).__name__} is a "
+                f"{'multilabel' if kind else 'multiclass'} loss, but dataset "
+                f"'{cfg.dataset.name}' has {labels} labels (use its own loss: drop the "
+                f"loss= override)"
+            )
     if cfg.mode == "rendbev":
         instantiate(cfg.renderer, _partial_=True)(grid=grid, multilabel=cfg.dataset.multilabel)
         motion_setup(cfg)
@@ -368,12 +389,21 @@ def write_json(path: Path, data: dict) -> None:
 def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:
     """One training job, or a recipe of ``stages`` (e.g. RendBEV pretraining, then fine-tuning).
 
-    ``callbacks`` (e.g. a pruning callback) join the trainer of the job, or of the last stage."""
+    ``callbacks`` (e.g. a pruning callback) join the trainer of the job, or of the last stage.
+    The run directory is held for the job (``bevlab.run_lock``): a second process with
+    the same directory fails at once."""
     if not cfg.get("stages"):
         check_job(cfg)
-        return train_stage(cfg, run_dir, callbacks)
+        with hold_run_dir(run_dir):
+            return train_stage(cfg, run_dir, callbacks)
     for overrides in cfg.stages.values():
         check_job(stage_config(cfg, overrides))
+    with hold_run_dir(run_dir):
+        return train_recipe(cfg, run_dir, callbacks)
+
+
+def train_recipe(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:
+    """The stages of a checked recipe, one after the other (see ``train``)."""
     build_datamodule(cfg, "rendbev")  # fails early on an unavailable dataset
     ckpt = cfg.get("pretrained_ckpt")
     field_ckpt = None  # a density stage's field, for the volumetric renderer of later stages
@@ -417,12 +447,20 @@ def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict
 
 def train_shared_stage(stage: DictConfig, stage_dir: Path) -> tuple[str, dict]:
     """Train a stage that recipes share in its stable directory, unless it finished there
-    (its ``metrics.json`` exists); returns its last checkpoint and its metrics."""
-    if not (stage_dir / "metrics.json").is_file():
+    (its ``metrics.json`` passes ``read_metrics`` at the stage's last step; a bad one is
+    named and the stage resumes); returns its last checkpoint and its metrics."""
+    with hold_run_dir(stage_dir):
+        try:
+            return str(stage_dir / "checkpoints" / "last.ckpt"), read_metrics(
+                stage_dir / "metrics.json", int(stage.trainer.max_steps)
+            )
+        except FileNotFoundError:
+            pass
+        except BadMetrics as e:
+            print(f"{e}: training the stage again (it resumes from its last checkpoint)")
         stage_dir.mkdir(parents=True, exist_ok=True)
         OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
-        train_stage(stage, stage_dir)
-    metrics = json.loads((stage_dir / "metrics.json").read_text())
+        metrics = train_stage(stage, stage_dir)
     return str(stage_dir / "checkpoints" / "last.ckpt"), metrics
 
 
@@ -473,22 +511,13 @@ def configure_process(trainer: DictConfig) -> None:
 def make_trainer(
     cfg: DictConfig, run_dir: Path, timer: StepTimer, callbacks: list | None = None
 ) -> L.Trainer:
-    """The Lightning Trainer of a job: checkpoints every ``trainer.ckpt_every`` steps and at
-    each epoch end into ``run_dir/checkpoints`` (and on SIGTERM), the step timer, the
-    visualiser (BEV jobs), a progress bar, the configured logger."""
-    ckpt_dir = run_dir / "checkpoints"
+    """The Lightning Trainer of a job: ``run_dir/checkpoints/last.ckpt`` every
+    ``trainer.ckpt_every`` steps, when training ends and on SIGTERM / Ctrl-C, the step
+    timer, the visualiser (BEV jobs), a progress bar, the configured logger."""
+    last = run_dir / "checkpoints" / "last.ckpt"
     callbacks = [
-        L.pytorch.callbacks.ModelCheckpoint(
-            dirpath=ckpt_dir,
-            save_last=True,
-            save_top_k=0,
-            every_n_train_steps=cfg.trainer.ckpt_every,
-        ),
-        # and at every epoch end, which is also where a max_steps stop lands
-        L.pytorch.callbacks.ModelCheckpoint(
-            dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_epochs=1
-        ),
-        SaveOnInterrupt(ckpt_dir / "last.ckpt"),
+        LastCheckpoint(last, cfg.trainer.ckpt_every),
+        SaveOnInterrupt(last),
         timer,
         *(callbacks or []),
     ]
@@ -515,17 +544,56 @@ def make_trainer(
         log_every_n_steps=10,
         deterministic=cfg.trainer.deterministic,
         enable_model_summary=False,
+        enable_checkpointing=False,  # LastCheckpoint writes the run's one checkpoint
+        default_root_dir=str(run_dir),
         plugins=[AtomicCheckpointIO()],
     )
 
 
 def fit(trainer: L.Trainer, task: L.LightningModule, dm: BEVDataModule, run_dir: Path) -> None:
-    """``trainer.fit``, resuming from ``run_dir/checkpoints/last.ckpt`` if present."""
+    """``trainer.fit``, resuming from ``run_dir/checkpoints/last.ckpt`` if present (at any
+    step: the datamodule's state puts the sampler where the run stopped). A fit that ends
+    before ``max_steps`` (and was not interrupted) is a RuntimeError: nothing untrained is
+    evaluated or reported."""
     last = run_dir / "checkpoints" / "last.ckpt"
     try:
-        trainer.fit(task, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
+        with warnings.catch_warnings():
+            # Lightning's warning counts only stateful DataLoaders; the datamodule resumes
+            warnings.filterwarnings("ignore", "You're resuming from a checkpoint that ended")
+            trainer.fit(task, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
     except SIGTERMException:
         raise SystemExit(143) from None  # checkpoint saved by SaveOnInterrupt
+    step = trained_step(trainer, last)
+    if step < trainer.max_steps:
+        raise RuntimeError(
+            f"{run_dir}: training stopped at step {step} of trainer.max_steps="
+            f"{trainer.max_steps}; no metrics written"
+        )
+
+
+def trained_step(trainer: L.Trainer, last: Path) -> int:
+    """The step training reached: the trainer's, or under a spawned strategy (the fit ran
+    in child processes) that of their last checkpoint."""
+    if "Spawn" not in type(trainer.strategy).__name__:
+        return int(trainer.global_step)
+    return int(AtomicCheckpointIO().load_checkpoint(last)["global_step"]) if last.is_file() else 0
+
+
+def check_training_split(cfg: DictConfig, dm: BEVDataModule) -> None:
+    """The training split holds at least one whole batch (batches are full: drop_last),
+    else no step would run; checked once the split is known, before the model is built."""
+    n = len(dm.train_set)
+    if n < cfg.data.batch_size:
+        labelled = (
+            ""
+            if cfg.mode in ("rendbev", "density")
+            else (f" labelled (ablation.label_fraction={cfg.ablation.label_fraction})")
+        )
+        raise ValueError(
+            f"data.batch_size: {cfg.data.batch_size} is more than the {n}{labelled} training "
+            f"samples of dataset '{cfg.dataset.name}': no training step would run; lower "
+            f"data.batch_size to at most {n}"
+        )
 
 
 def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:
@@ -539,6 +607,7 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
     dm = build_datamodule(cfg, mode)
     dm.prepare_data()
     dm.setup("fit")
+    check_training_split(cfg, dm)
     init = cfg.get("init_ckpt")
     task = build_task(cfg, mode, init_ckpt=init)
     weights = estimate_class_weights(task, dm, run_dir)
@@ -550,7 +619,7 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
     if "spawn" in str(cfg.trainer.get("strategy", "")):
         # a spawned fit trains in child processes: take the result from its checkpoint
         task.load_model_weights(str(last))
-        ck = torch.load(last, map_location="cpu", weights_only=True)
+        ck = AtomicCheckpointIO().load_checkpoint(last)
         step, epoch = int(ck["global_step"]), int(ck["epoch"])
     res = evaluate(cfg, dm, task, "val")
     names, objs = list(cfg.dataset.class_names), list(cfg.dataset.object_classes)
@@ -610,6 +679,7 @@ def train_density(cfg: DictConfig, run_dir: Path, callbacks: list | None = None)
     dm = build_datamodule(cfg, "density")
     dm.prepare_data()
     dm.setup("fit")
+    check_training_split(cfg, dm)
     task = build_density_task(cfg)
     timer = StepTimer()
     trainer = make_trainer(cfg, run_dir, timer, callbacks)
@@ -664,14 +734,17 @@ def peak_memory() -> dict[str, float]:
 
 def evaluate_job(cfg: DictConfig, run_dir: Path) -> dict:
     """src/eval.py: a checkpoint (``ckpt_path``) or a baseline (``model=ipm``) on a split."""
-    dm = build_datamodule(cfg, "supervised")
-    dm.prepare_data()
-    dm.setup("validate")
     task = None
     if cfg.model.get("baseline") is None:
         if not cfg.get("ckpt_path"):
             raise ValueError(
                 "eval: give ckpt_path=<checkpoint> or a baseline (model=ipm | model=depth_unprojection)"
+            )
+        if not Path(cfg.ckpt_path).is_file():
+            what = "a directory" if Path(cfg.ckpt_path).is_dir() else "missing"
+            raise FileNotFoundError(
+                f"ckpt_path: {cfg.ckpt_path} is {what}; expected a checkpoint file "
+                f"(e.g. <run directory>/checkpoints/last.ckpt)"
             )
         task = BEVTask(
             build_model(cfg),
@@ -684,6 +757,9 @@ def evaluate_job(cfg: DictConfig, run_dir: Path) -> dict:
             list(cfg.dataset.class_names),
         )
         task.load_model_weights(cfg.ckpt_path)
+    dm = build_datamodule(cfg, "supervised")
+    dm.prepare_data()
+    dm.setup("validate")
     res = evaluate(cfg, dm, task, cfg.split)
     names, objs = list(cfg.dataset.class_names), list(cfg.dataset.object_classes)
     if task is None:

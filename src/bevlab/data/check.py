@@ -1,8 +1,9 @@
 """Scan a dataset on disk and report every problem at once:
 ``python -m bevlab.data.check [dataset=...] [profile=...] [root=<folder>]``.
 
-Checks each sequence's ``meta.json`` (readable, finite poses, K and image size agree) and
-every frame file (present, readable, the size of the image; depth non-negative; PV ids
+Checks each sequence's ``meta.json`` (readable, complete, finite poses, K and image size
+agree) and every frame file (present, readable, in its folder's format: bit depth and
+channels; the size of the image; depth non-negative; PV ids
 within the scheme; BEV labels within the classes). Exit code 1 when problems were found.
 """
 
@@ -16,7 +17,7 @@ import numpy as np
 
 from bevlab.data.encodings import read_png
 from bevlab.world.schemes import IGNORE, get_scheme
-from bevlab.world.writer import FOLDERS
+from bevlab.world.writer import FOLDERS, frame_problem, meta_problem
 
 
 def require_files(what: str, paths: list[Path], how: str) -> None:
@@ -35,11 +36,17 @@ def check_sequence(seq_dir: Path) -> list[str]:
     meta_path = seq_dir / "meta.json"
     try:
         meta = json.loads(meta_path.read_text())
-        W, H = meta["rig"]["width"], meta["rig"]["height"]
-        frames = meta["frames"]
+    except (OSError, ValueError) as e:
+        return [f"{meta_path}: unreadable metadata ({type(e).__name__}: {e})"]
+    problem = meta_problem(meta)
+    if problem:
+        return [f"{meta_path}: incomplete metadata: {problem}"]
+    try:
         scheme = get_scheme(meta["scheme"])
-    except (OSError, ValueError, KeyError) as e:
-        return [f"{meta_path}: unreadable or incomplete metadata ({type(e).__name__}: {e})"]
+    except (KeyError, ValueError) as e:
+        return [f"{meta_path}: unknown label scheme ({e})"]
+    W, H = meta["rig"]["width"], meta["rig"]["height"]
+    frames = meta["frames"]
     problems = []
     K = np.asarray(meta.get("K"), dtype=float)
     if K.shape != (3, 3) or not np.isfinite(K).all():
@@ -58,7 +65,10 @@ def check_sequence(seq_dir: Path) -> list[str]:
             except OSError as e:  # missing files included (FileNotFoundError)
                 problems.append(str(e))
                 continue
-            if folder != "bev" and a.shape[:2] != (H, W):
+            problem = frame_problem(folder, a, meta["multilabel"])
+            if problem:
+                problems.append(f"{path}: {problem}")
+            elif folder != "bev" and a.shape[:2] != (H, W):
                 problems.append(f"{path}: size {a.shape[1]}x{a.shape[0]}, K is for {W}x{H}")
             elif folder in ("semantics", "pseudo") and (a[a != IGNORE] >= n_pv).any():
                 problems.append(f"{path}: PV ids beyond the {n_pv} classes of '{scheme.name}'")

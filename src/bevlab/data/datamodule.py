@@ -82,6 +82,7 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
         self.fraction, self.fraction_rule = label_fraction, fraction_rule
         self.batch_size, self.num_workers = batch_size, num_workers
         self.seed, self.max_val_samples, self.on_error = seed, max_val_samples, on_error
+        self._resume_at: tuple[int, int] | None = None  # (epoch, samples consumed) of a resume
 
     @abc.abstractmethod
     def make_split(self, split: str, targets: TargetConfig, train: bool):
@@ -125,7 +126,26 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
         )
 
     def train_dataloader(self) -> DataLoader:
-        return self._loader(self.train_set, True)
+        loader = self._loader(self.train_set, True)
+        if self._resume_at is not None:
+            loader.sampler.resume(*self._resume_at)
+        return loader
+
+    def state_dict(self) -> dict:
+        """Where training stands in its epoch, saved in every checkpoint: the epoch and
+        the batches it has trained on (a resumed run skips them, ``load_state_dict``)."""
+        if self.trainer is None:
+            return {}
+        loop = self.trainer.fit_loop
+        return {
+            "epoch": loop.epoch_progress.current.processed,
+            "batches": loop.epoch_loop.batch_progress.current.processed,
+            "batch_size": self.batch_size,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        if state:
+            self._resume_at = (state["epoch"], state["batches"] * state["batch_size"])
 
     def val_dataloader(self) -> DataLoader:
         return self._loader(self.val_set, False)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -40,6 +41,7 @@ from bevlab.data.nuscenes import PON_CLASSES, NuScenesIndex, missing_dataset
 from bevlab.data.pon_labels import LabelJob, label_jobs, make_labels, map_layers, map_path
 from bevlab.data.prepare_depth import load_metric3d, predict_depth
 from bevlab.data.prepare_pv import PVFrame, check_class_map, import_pv
+from bevlab.lifetime import die_with_parent
 from bevlab.world.schemes import SKYEYE_CLASSES
 
 
@@ -146,7 +148,12 @@ def nuscenes_labels(a: argparse.Namespace) -> int:
                 bar.advance(task)
         else:
             # spawn, not fork: a fork of a process whose torch thread pools run can deadlock
-            with ProcessPoolExecutor(a.workers, mp_context=get_context("spawn")) as pool:
+            with ProcessPoolExecutor(
+                a.workers,
+                mp_context=get_context("spawn"),
+                initializer=die_with_parent,
+                initargs=(os.getpid(),),
+            ) as pool:
                 for f in as_completed([pool.submit(_label_one, root, out, j) for j in todo]):
                     f.result()
                     bar.advance(task)

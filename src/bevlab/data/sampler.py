@@ -1,8 +1,11 @@
-"""A shuffling sampler whose order depends only on (seed, epoch).
+"""A shuffling sampler whose order depends only on (seed, epoch), resumable mid-epoch.
 
 Lightning calls ``set_epoch`` on samplers that have it; a run resumed at an epoch
 boundary therefore sees the same order as an uninterrupted one (a DataLoader's own
-generator would restart from its seed)."""
+generator would restart from its seed). A run resumed mid-epoch calls ``resume(epoch,
+consumed)`` first: that epoch's order then starts after its first ``consumed`` indices,
+so the remaining batches are the ones the uninterrupted run trained on.
+"""
 
 from __future__ import annotations
 
@@ -13,13 +16,25 @@ from torch.utils.data import Sampler
 class EpochShuffleSampler(Sampler[int]):
     def __init__(self, n: int, seed: int = 0):
         self.n, self.seed, self.epoch = n, seed, 0
+        self._resume: tuple[int, int] | None = None  # (epoch, indices already consumed)
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch
 
+    def resume(self, epoch: int, consumed: int) -> None:
+        """Skip the first ``consumed`` indices of ``epoch``'s order (once)."""
+        self._resume = (int(epoch), int(consumed)) if consumed > 0 else None
+
+    def order(self, epoch: int) -> list[int]:
+        g = torch.Generator().manual_seed(self.seed * 1_000_003 + epoch)
+        return torch.randperm(self.n, generator=g).tolist()
+
     def __iter__(self):
-        g = torch.Generator().manual_seed(self.seed * 1_000_003 + self.epoch)
-        return iter(torch.randperm(self.n, generator=g).tolist())
+        order = self.order(self.epoch)
+        if self._resume is not None and self._resume[0] == self.epoch:
+            order = order[self._resume[1] :]
+            self._resume = None
+        return iter(order)
 
     def __len__(self) -> int:
         return self.n

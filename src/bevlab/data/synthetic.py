@@ -21,12 +21,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch.utils.data import Dataset
 
 from bevlab.data.encodings import decode_depth, decode_multilabel, decode_occupancy, read_png
 from bevlab.geometry import perturb_pose, relative_pose
 from bevlab.world.schemes import IGNORE, get_scheme
+from bevlab.world.writer import frame_problem, meta_problem
 
 
 @dataclass
@@ -168,6 +170,9 @@ class SyntheticSequences(ReferenceFrames):
                 meta = json.loads(m.read_text())
             except (OSError, ValueError) as e:
                 raise ValueError(f"{m}: unreadable sequence metadata ({e})") from None
+            problem = meta_problem(meta)
+            if problem:
+                raise ValueError(f"{m}: incomplete sequence metadata: {problem}")
             self.meta[meta["seq_id"]] = meta
             self.index += [(meta["seq_id"], k) for k in range(len(meta["frames"]))]
         first = next(iter(self.meta.values()))
@@ -182,12 +187,19 @@ class SyntheticSequences(ReferenceFrames):
     def _path(self, seq_id: str, folder: str, k: int) -> Path:
         return self.root / self.split / seq_id / folder / f"{k:06d}.png"
 
+    def _read(self, seq_id: str, folder: str, k: int) -> np.ndarray:
+        """Frame k's file of ``folder``, checked against the format it was written in
+        (``world.writer.frame_problem``: a grey RGB or an 8-bit depth PNG is named)."""
+        path = self._path(seq_id, folder, k)
+        array = read_png(path)
+        problem = frame_problem(folder, array, self.multilabel)
+        if problem:
+            raise ValueError(f"{path}: {problem}")
+        return array
+
     def _rgb(self, seq_id: str, k: int) -> torch.Tensor:
         """Frame k's image (3, H, W) in [0, 1]."""
-        return (
-            torch.from_numpy(read_png(self._path(seq_id, "rgb", k))).permute(2, 0, 1).float()
-            / 255.0
-        )
+        return torch.from_numpy(self._read(seq_id, "rgb", k)).permute(2, 0, 1).float() / 255.0
 
     def _pv_targets(self, ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         ids = ids.long()
@@ -210,6 +222,11 @@ class SyntheticSequences(ReferenceFrames):
             )
         n = len(meta["frames"])
         tgt = [min(max(t + o, 0), n - 1) for o in self.targets.offsets]
+        if K.shape != (3, 3) or not torch.isfinite(K).all():
+            raise ValueError(
+                f"{self.root / self.split / seq_id / 'meta.json'}: K is not a finite 3x3 "
+                f"matrix: {meta['K']}"
+            )
         for k in {t, *tgt} if self.with_targets else {t}:
             if not torch.isfinite(T_world[k]).all():
                 raise ValueError(
@@ -232,12 +249,8 @@ class SyntheticSequences(ReferenceFrames):
                     t,
                     tgt,
                     K,
-                    lambda k: decode_depth(
-                        read_png(self._path(seq_id, depth_dir, k)), meta["depth_scale"]
-                    ),
-                    lambda k: self._pv_targets(
-                        torch.from_numpy(read_png(self._path(seq_id, pv_dir, k)))
-                    ),
+                    lambda k: decode_depth(self._read(seq_id, depth_dir, k), meta["depth_scale"]),
+                    lambda k: self._pv_targets(torch.from_numpy(self._read(seq_id, pv_dir, k))),
                     torch.Generator().manual_seed(self.seed * 1_000_003 + i),
                     torch.tensor([f["time"] for f in meta["frames"]], dtype=torch.float64),
                     (lambda k: self._rgb(seq_id, k)) if self.target_images else None,
@@ -250,10 +263,10 @@ class SyntheticSequences(ReferenceFrames):
                     f"{self.root / self.split / seq_id / 'meta.json'}: the dataset has no world "
                     f"occupancy; generate it with dataset.world.occupancy=true"
                 )
-            out["occupancy"] = decode_occupancy(read_png(self._path(seq_id, "occupancy", t)), z)
+            out["occupancy"] = decode_occupancy(self._read(seq_id, "occupancy", t), z)
         if self.load_bev:
             path = self._path(seq_id, "bev", t)
-            raw = read_png(path)
+            raw = self._read(seq_id, "bev", t)
             if self.multilabel:
                 labels, valid = decode_multilabel(raw, self.num_classes, path)
                 out.update(bev_target=labels, bev_valid=valid)

@@ -1,7 +1,15 @@
 """Checkpoints that survive interruptions.
 
+- ``LastCheckpoint``: one file, ``last.ckpt``, written every ``every_n_steps`` steps and
+  when training ends, whatever the step (Lightning's ``ModelCheckpoint(save_last=True)``
+  skipped the final save when ``max_steps`` was not a multiple of the period, and wrote
+  ``last-v1.ckpt`` beside an existing ``last.ckpt``).
 - ``AtomicCheckpointIO``: a checkpoint is written to a temporary file and renamed, so a
-  process killed while saving leaves the previous ``last.ckpt`` intact, never a torn one.
+  process killed while saving leaves the previous ``last.ckpt`` intact, never a torn one;
+  a failed write (a full disk) removes its temporary file, and a full disk is a
+  ``DiskFullError`` naming the folder and the space the checkpoint needs. Checkpoints are
+  read with ``weights_only=True`` (tensors and plain containers: a pickled payload put in
+  place of ``last.ckpt`` is refused, not run).
 - ``SaveOnInterrupt``: on SIGTERM (Lightning stops at the next batch boundary and raises
   ``SIGTERMException``) or Ctrl-C, save ``last.ckpt`` at the current step before exiting,
   so that rerunning the same command resumes there. Exit codes: SIGTERM 143 (128 + 15,
@@ -10,7 +18,11 @@
 
 from __future__ import annotations
 
+import errno
 import os
+import pickle
+import random
+import shutil
 from pathlib import Path
 
 import lightning as L
@@ -18,15 +30,102 @@ import torch
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
+from bevlab.data.encodings import DiskFullError
+
+
+def tensor_bytes(obj) -> int:
+    """Bytes of the tensors in a nested checkpoint dict (what its file needs, about)."""
+    if isinstance(obj, torch.Tensor):
+        return obj.numel() * obj.element_size()
+    if isinstance(obj, dict):
+        return sum(tensor_bytes(v) for v in obj.values())
+    if isinstance(obj, (list, tuple)):
+        return sum(tensor_bytes(v) for v in obj)
+    return 0
+
+
+def _free_bytes(folder: Path) -> float:
+    try:
+        return shutil.disk_usage(folder).free
+    except OSError:
+        return float("inf")  # unknown: not taken for a full disk
+
 
 class AtomicCheckpointIO(TorchCheckpointIO):
     def save_checkpoint(self, checkpoint, path, storage_options=None) -> None:
         path = Path(path)
         tmp = path.with_name(f".{path.name}.tmp")
-        super().save_checkpoint(checkpoint, tmp, storage_options)
-        with open(tmp, "rb") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        try:
+            super().save_checkpoint(checkpoint, tmp, storage_options)
+            with open(tmp, "rb") as f:
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException as e:
+            tmp.unlink(missing_ok=True)
+            needed = tensor_bytes(checkpoint)
+            # torch's writer reports a full disk as a RuntimeError without the errno
+            if isinstance(e, (OSError, RuntimeError)) and (
+                getattr(e, "errno", None) == errno.ENOSPC or _free_bytes(path.parent) < needed
+            ):
+                raise DiskFullError(path, needed) from None
+            raise
+
+    def load_checkpoint(self, path, map_location=None, weights_only=None) -> dict:
+        """``torch.load(..., weights_only=True)`` whatever Lightning or the environment
+        asks; a file that is not a plain checkpoint is a ValueError naming it."""
+        try:
+            return torch.load(path, map_location=map_location or "cpu", weights_only=True)
+        except FileNotFoundError:
+            raise FileNotFoundError(f"{path}: checkpoint file is missing") from None
+        except (pickle.UnpicklingError, RuntimeError, EOFError) as e:
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise ValueError(
+                f"{path}: not a checkpoint bevlab can load safely (weights_only=True: {first}); "
+                f"delete it to start the run over"
+            ) from None
+
+
+class RandomStateInCheckpoint:
+    """LightningModule mixin: the torch and Python random states travel with the
+    checkpoint, so a resumed run draws what an uninterrupted one would (e.g. the
+    volumetric renderer's jitter). They are set again at the first training batch after
+    the resume, once Lightning has made its data iterator (which draws a seed from the
+    same generator)."""
+
+    _rng_to_restore: dict | None = None
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["rng"] = {"torch": torch.get_rng_state(), "python": random.getstate()}
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        self._rng_to_restore = checkpoint.get("rng")
+
+    def on_train_batch_start(self, batch, batch_idx: int) -> None:
+        if self._rng_to_restore is not None:
+            torch.set_rng_state(self._rng_to_restore["torch"])
+            random.setstate(self._rng_to_restore["python"])
+            self._rng_to_restore = None
+
+
+class LastCheckpoint(L.Callback):
+    """Save ``path`` every ``every_n_steps`` training steps and at the end of training."""
+
+    def __init__(self, path: Path, every_n_steps: int):
+        super().__init__()
+        self.path, self.every = Path(path), int(every_n_steps)
+        self.saved_step = -1
+
+    def _save(self, trainer: L.Trainer) -> None:
+        trainer.save_checkpoint(self.path)
+        self.saved_step = trainer.global_step
+
+    def on_train_batch_end(self, trainer: L.Trainer, *args) -> None:
+        if self.every > 0 and trainer.global_step % self.every == 0:
+            self._save(trainer)
+
+    def on_train_end(self, trainer: L.Trainer, pl_module) -> None:
+        if trainer.global_step != self.saved_step:
+            self._save(trainer)
 
 
 class SaveOnInterrupt(L.Callback):

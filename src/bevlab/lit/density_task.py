@@ -22,6 +22,7 @@ import torch.nn.functional as F
 from torchmetrics import MeanAbsolutePercentageError, MeanMetric, MeanSquaredError
 
 from bevlab.geometry import normalise_pixels, pixel_grid
+from bevlab.lit.checkpointing import RandomStateInCheckpoint
 from bevlab.lit.schedule import adamw_one_cycle
 from bevlab.render.density.field import DensityField
 from bevlab.render.density.photometric import edge_aware_smoothness, reconstruction_loss
@@ -44,7 +45,7 @@ def upsample_strided(x: torch.Tensor, stride: int, height: int, width: int) -> t
     )
 
 
-class DensityFieldTask(L.LightningModule):
+class DensityFieldTask(RandomStateInCheckpoint, L.LightningModule):
     def __init__(
         self,
         field: DensityField,

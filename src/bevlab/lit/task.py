@@ -8,7 +8,6 @@ weighted terms; validation accumulates masked IoU over the whole split.
 
 from __future__ import annotations
 
-import random
 import time
 
 import lightning as L
@@ -17,14 +16,14 @@ from torch import nn
 from torch._dynamo.exc import BackendCompilerFailed
 
 from bevlab.data.datamodule import report_skipped
-from bevlab.lit.checkpointing import load_prefixed_weights
+from bevlab.lit.checkpointing import RandomStateInCheckpoint, load_prefixed_weights
 from bevlab.lit.schedule import adamw_one_cycle
 from bevlab.losses.motion import flow_smoothness, mask_dynamic
 from bevlab.metrics import MaskedIoU
 from bevlab.render.pixels import RenderedPixels
 
 
-class BEVTask(L.LightningModule):
+class BEVTask(RandomStateInCheckpoint, L.LightningModule):
     def __init__(
         self,
         model: nn.Module,
@@ -78,16 +77,6 @@ class BEVTask(L.LightningModule):
         load_prefixed_weights(
             self.model, path, "model.", "checkpoint does not match the model config"
         )
-
-    def on_save_checkpoint(self, checkpoint: dict) -> None:
-        """Random states travel with the checkpoint, so a resumed run draws what an
-        uninterrupted one would (e.g. the volumetric renderer's jitter)."""
-        checkpoint["rng"] = {"torch": torch.get_rng_state(), "python": random.getstate()}
-
-    def on_load_checkpoint(self, checkpoint: dict) -> None:
-        if "rng" in checkpoint:
-            torch.set_rng_state(checkpoint["rng"]["torch"])
-            random.setstate(checkpoint["rng"]["python"])
 
     def forward(self, batch: dict) -> torch.Tensor:
         return self.model(batch["image"], batch["K"], batch["T_bev_cam"])

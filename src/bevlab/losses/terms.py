@@ -74,6 +74,7 @@ class WeightedCE(nn.Module):
     """Cross entropy with class weights (e.g. SkyEye's for KITTI-360) and an ignore index."""
 
     name = "ce"
+    multilabel = False
 
     def __init__(
         self,

@@ -1,7 +1,7 @@
 """Generate a synthetic dataset on disk: ``python -m bevlab.world.generate [dataset=...] [overrides]``.
 
 Parallel over towns (one process each, one thread per process: faster than threads on
-small machines), resumable (finished sequences, those with a ``meta.json``, are
+small machines; the workers die with the generating process, ``bevlab.lifetime``), resumable (finished sequences, those with a ``meta.json``, are
 skipped), with a progress bar. ``root`` defaults to the cache folder keyed by the spec
 hash, the same one the datamodule uses.
 """
@@ -9,6 +9,7 @@ hash, the same one the datamodule uses.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
@@ -16,6 +17,7 @@ import torch
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from bevlab.allocator import keep_freed_memory
+from bevlab.lifetime import die_with_parent
 from bevlab.world.sequence import render_sequence
 from bevlab.world.spec import DatasetSpec
 from bevlab.world.town import Town
@@ -63,7 +65,9 @@ def generate(
                 bar.advance(task, _render_town(spec, str(root), split, t, todo))
         else:
             ctx = mp.get_context("fork")
-            with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+            with ProcessPoolExecutor(
+                workers, mp_context=ctx, initializer=die_with_parent, initargs=(os.getpid(),)
+            ) as pool:
                 futs = [
                     pool.submit(_render_town, spec, str(root), split, t, todo)
                     for split, t, todo in jobs

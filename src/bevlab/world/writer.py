@@ -25,6 +25,51 @@ from bevlab.world.sequence import RenderedSequence
 from bevlab.world.spec import FORMAT_VERSION, DatasetSpec
 
 FOLDERS = ("rgb", "depth", "semantics", "pseudo", "depth_pred", "bev")
+# what a reader needs from meta.json (written below)
+META_KEYS = (
+    "seq_id",
+    "scheme",
+    "multilabel",
+    "bev_classes",
+    "depth_scale",
+    "rig",
+    "K",
+    "T_bev_cam",
+    "frames",
+)
+
+
+def meta_problem(meta) -> str | None:
+    """What is missing from a sequence's parsed ``meta.json`` (None when complete)."""
+    if not isinstance(meta, dict):
+        return f"expected a JSON object, got {type(meta).__name__}"
+    missing = [k for k in META_KEYS if k not in meta]
+    if missing:
+        return f"keys {missing} missing (expected {list(META_KEYS)})"
+    rig = meta["rig"]
+    if not isinstance(rig, dict) or "width" not in rig or "height" not in rig:
+        return "rig has no width and height"
+    if not isinstance(meta["frames"], list) or not meta["frames"]:
+        return "frames: expected a non-empty list"
+    return None
+
+
+def frame_problem(folder: str, array, multilabel: bool) -> str | None:
+    """What is wrong with the decoded PNG ``array`` of a frame file in ``folder`` (None
+    when it has the format written below): RGB is 8-bit with 3 channels; depth, and the
+    bit-packed multilabel BEV labels and occupancy, are 16-bit single-channel; PV and
+    multiclass BEV ids are 8-bit single-channel."""
+    if folder == "rgb":
+        want, dtype = "an 8-bit RGB image (H, W, 3)", "uint8"
+        ok = array.ndim == 3 and array.shape[2] == 3
+    else:
+        sixteen = folder in ("depth", "depth_pred", "occupancy") or (folder == "bev" and multilabel)
+        dtype = "uint16" if sixteen else "uint8"
+        want = f"a {'16' if sixteen else '8'}-bit single-channel PNG"
+        ok = array.ndim == 2
+    if ok and str(array.dtype) == dtype:
+        return None
+    return f"expected {want}, got {array.dtype} of shape {tuple(array.shape)}"
 
 
 def sequence_dir(root: Path, seq_id: str) -> Path:

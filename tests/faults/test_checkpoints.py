@@ -1,0 +1,115 @@
+"""The checkpoint a run ends with is the one it trained: ``last.ckpt`` at the last step
+whatever ``trainer.ckpt_every``, one file only, a resume at any step (mid-epoch
+included) reproduces the uninterrupted run, and a checkpoint is only ever loaded with
+``weights_only=True``."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import lightning as L
+import pytest
+import torch
+
+from bevlab.lit.checkpointing import AtomicCheckpointIO
+from bevlab.run import train
+from tests.helpers import smoke_config
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _step(path):
+    return torch.load(path, map_location="cpu", weights_only=True)["global_step"]
+
+
+class Crash(L.Callback):
+    """Fails the run at the start of step ``at`` (a crash: no checkpoint is saved for it)."""
+
+    def __init__(self, at: int):
+        self.at = at
+
+    def on_train_batch_start(self, trainer, *args):
+        if trainer.global_step == self.at:
+            raise RuntimeError("injected crash")
+
+
+def test_last_ckpt_is_the_final_step_and_the_only_file(tmp_path):
+    run = tmp_path / "r"
+    train(smoke_config(tmp_path, ["trainer.max_steps=3"]), run)  # ckpt_every=2
+    ckpts = sorted(p.name for p in (run / "checkpoints").iterdir())
+    assert ckpts == ["last.ckpt"], ckpts
+    assert _step(run / "checkpoints" / "last.ckpt") == 3
+    # rerunning the finished command trains nothing more and adds no file
+    m = train(smoke_config(tmp_path, ["trainer.max_steps=3"]), run)
+    assert m["step"] == 3
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["last.ckpt"]
+
+
+def test_finetune_starts_from_the_final_pretraining_step(tmp_path):
+    cfg = smoke_config(
+        tmp_path, ["+experiment=nuscenes_5pct", "dataset=synthetic_nuscenes", "trainer.max_steps=3"]
+    )
+    train(cfg, tmp_path / "recipe")
+    init = Path(
+        smoke_config(tmp_path).paths.output_dir
+    )  # the pretraining's stable directory is under the output folder
+    (pre,) = (init / "train" / "pretrain").glob("*/checkpoints")
+    assert sorted(p.name for p in pre.iterdir()) == ["last.ckpt"]
+    assert _step(pre / "last.ckpt") == 3
+    ft = (tmp_path / "recipe" / "finetune" / "config.yaml").read_text()
+    assert f"init_ckpt: {pre / 'last.ckpt'}" in ft
+
+
+def test_a_mid_epoch_resume_reproduces_the_uninterrupted_run(tmp_path):
+    # smoke: 8 training samples, batch 2 -> 4 steps an epoch; checkpoints every 2 steps
+    over = ["trainer.max_steps=8"]
+    ref = train(smoke_config(tmp_path, over), tmp_path / "ref")
+    run = tmp_path / "crashed"
+    with pytest.raises(RuntimeError, match="injected crash"):
+        train(smoke_config(tmp_path, over), run, callbacks=[Crash(at=3)])
+    assert _step(run / "checkpoints" / "last.ckpt") == 2  # mid-epoch
+    resumed = train(smoke_config(tmp_path, over), run)
+    assert resumed["step"] == 8
+    for k in ("val/mIoU", "val/IoU/drivable_area", "val/IoU/car", "val/IoU/walkway"):
+        assert ref[k] == resumed[k], f"{k}: uninterrupted {ref[k]} vs resumed {resumed[k]}"
+    a = torch.load(tmp_path / "ref" / "checkpoints" / "last.ckpt", weights_only=True)
+    b = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)
+    for k, v in a["state_dict"].items():
+        assert torch.equal(v, b["state_dict"][k]), k
+
+
+PAYLOAD = """
+import os, sys, torch
+class Payload:
+    def __reduce__(self):
+        return (os.system, (f"touch {sys.argv[2]}",))
+torch.save({"state_dict": {}, "x": Payload()}, sys.argv[1])
+"""
+
+
+def test_a_pickle_payload_as_last_ckpt_is_refused_not_run(tmp_path):
+    cfg = smoke_config(tmp_path, ["trainer.max_steps=2"])
+    run = tmp_path / "r"
+    (run / "checkpoints").mkdir(parents=True)
+    marker = tmp_path / "payload_ran"
+    subprocess.run(
+        [sys.executable, "-c", PAYLOAD, str(run / "checkpoints" / "last.ckpt"), str(marker)],
+        check=True,
+    )
+    os.environ["TORCH_FORCE_NO_WEIGHTS_ONLY_LOAD"] = "1"  # torch would unpickle anything
+    try:
+        with pytest.raises(ValueError, match="not a checkpoint bevlab can load safely"):
+            train(cfg, run)
+    finally:
+        del os.environ["TORCH_FORCE_NO_WEIGHTS_ONLY_LOAD"]
+    assert not marker.exists(), "the pickled payload ran"
+
+
+def test_checkpoint_io_reads_what_it_writes_with_weights_only(tmp_path):
+    """A real Lightning checkpoint of bevlab (optimiser, schedule, loops, datamodule
+    position, random states) loads under weights_only=True."""
+    run = tmp_path / "r"
+    train(smoke_config(tmp_path, ["trainer.max_steps=2"]), run)
+    ck = AtomicCheckpointIO().load_checkpoint(run / "checkpoints" / "last.ckpt")
+    assert ck["global_step"] == 2 and "rng" in ck and "optimizer_states" in ck
