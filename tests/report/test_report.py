@@ -133,11 +133,56 @@ def test_present_dataset_is_read_where_it_is(tmp_path):
     assert src.overrides == ("dataset=synthetic_nuscenes",) and "no nuScenes at" in src.caption
 
 
-def _fake_job(tmp_path, run: Run, metrics: dict) -> matrix.Job:
+def _fake_job(tmp_path, run: Run, metrics: dict, text: str | None = None) -> matrix.Job:
+    """A finished run of 4 steps with ``metrics`` (a recipe's unprefixed last-stage keys
+    added), or a metrics.json holding ``text``."""
     d = tmp_path / run.experiment
     d.mkdir(parents=True, exist_ok=True)
-    (d / "metrics.json").write_text(json.dumps(metrics))
-    return matrix.Job(run, [], OmegaConf.create({"data": {"batch_size": 8}}), d)
+    full = {"step": 4, "val/mIoU": 0.1, **metrics}
+    (d / "metrics.json").write_text(json.dumps(full) if text is None else text)
+    cfg = OmegaConf.create({"data": {"batch_size": 8}, "trainer": {"max_steps": 4}})
+    return matrix.Job(run, [], cfg, d)
+
+
+@pytest.mark.parametrize(
+    "metrics, text, problem",
+    [
+        ({}, "{}", "holds no metrics"),
+        ({}, '{"step": 4, "val/mIoU": 0.1', "unreadable"),  # torn
+        ({"val/mIoU": 7.3}, None, "val/mIoU = 7.3 outside"),  # a percentage
+        ({"val/IoU/car": -0.2}, None, "val/IoU/car = -0.2 outside"),
+        ({"val/IoU/car": float("nan")}, None, "val/IoU/car is nan"),
+        ({"step": 2}, None, "trained to step 2 of 4"),
+        ({"step": "4"}, None, "step is '4'"),
+    ],
+    ids=["empty", "torn", "percent", "negative", "nan", "short", "step-type"],
+)
+def test_a_bad_metrics_file_is_never_reported_and_is_trained_again(
+    tmp_path, metrics, text, problem
+):
+    t = tables.by_id("3.8")
+    run = Run("seq_t")
+    job = _fake_job(tmp_path, run, {**_metrics("val", t, 0.3), **metrics}, text)
+    assert job.metrics() is None and problem in job.metrics_problem()
+    assert str(job.run_dir / "metrics.json") in job.metrics_problem()
+    lines = []
+    status = matrix.run_all({run: job}, train=False, echo=lines.append)
+    assert status == {run: "not run yet"}
+    assert any("bad metrics" in s and problem in s for s in lines), lines
+    assert "0 finished before, 1 to run" in lines[-1]
+    row = next(r for r in t.rows if r.run == run)
+    ours = values.bevlab_values(t, row, {run: job}, status)
+    assert ours.values == [None] * len(t.columns) and ours.status == "not run yet"
+
+
+def test_a_missing_class_key_is_named_not_a_traceback(tmp_path):
+    t = tables.by_id("3.8")
+    m = _metrics("val", t, 0.3)
+    del m[f"val/IoU/{t.columns[2][1]}"]
+    job = _fake_job(tmp_path, Run("seq_t"), m)
+    row = next(r for r in t.rows if r.run == Run("seq_t"))
+    ours = values.bevlab_values(t, row, {Run("seq_t"): job}, {})
+    assert ours.status == f"no val/IoU/{t.columns[2][1]} in seq_t/metrics.json"
 
 
 def _metrics(prefix: str, table: Table, miou: float) -> dict:
@@ -259,6 +304,20 @@ def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
     assert (
         md2.split("## Table 3.1")[1].split("## Runs")[0]
         == md.split("## Table 3.1")[1].split("## Runs")[0]
+    )
+    # an emptied metrics.json is not a finished run: it is named and trained again (the
+    # run resumes from its last checkpoint, at its final step, and is evaluated anew)
+    emptied = records[0].parent / "metrics.json"
+    emptied.write_text("{}")
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert f"bad metrics, trained again: {emptied}: holds no metrics" in out
+    assert "1 finished before, 1 to run" in out and "run 1/1 finished" in out
+    assert json.loads(emptied.read_text())["step"] == 4
+    md3 = (tmp_path / "reports" / "smoke" / "tables.md").read_text()
+    assert (
+        md3.split("## Table 3.1")[1].split("## Runs")[0]
+        == md2.split("## Table 3.1")[1].split("## Runs")[0]
     )
 
 

@@ -25,6 +25,7 @@ from omegaconf import DictConfig
 
 from bevlab.config import CONF_DIR, config_hash
 from bevlab.report.tables import Run, Table
+from bevlab.results import BadMetrics, final_step, read_metrics
 from bevlab.sweep.trial import compose_train
 
 TRAIN_SCRIPT = CONF_DIR.parent / "src" / "train.py"
@@ -69,14 +70,29 @@ class Job:
     cfg: DictConfig
     run_dir: Path
     tables: list[str] = field(default_factory=list)
+    _metrics: dict | None = field(default=None, repr=False)
 
     @property
     def name(self) -> str:
         return " ".join([f"+experiment={self.run.experiment}", *self.run.overrides])
 
     def metrics(self) -> dict | None:
-        f = self.run_dir / "metrics.json"
-        return json.loads(f.read_text()) if f.is_file() else None
+        """The run's ``metrics.json`` once it passes ``read_metrics`` at the run's last
+        step; None when there is none or a bad one (``metrics_problem`` says what)."""
+        return None if self.metrics_problem() else self._metrics
+
+    def metrics_problem(self) -> str | None:
+        """Why the run has no usable metrics: "missing", or the file and its problems."""
+        path = self.run_dir / "metrics.json"
+        if not path.is_file():
+            return "missing"
+        try:
+            self._metrics = read_metrics(path, final_step(self.cfg))
+            return None
+        except FileNotFoundError:
+            return "missing"
+        except BadMetrics as e:
+            return str(e)
 
     def record(self) -> dict | None:
         f = self.run_dir / "report_run.json"
@@ -169,10 +185,15 @@ def run_all(jobs: dict[Run, Job], train: bool = True, echo=print) -> dict[Run, s
     the matrix); a failed job is reported and the matrix goes on. Returns each job's
     status: ``done``, ``reused``, ``failed`` or ``not run yet`` (``train=False``)."""
     status: dict[Run, str] = {}
-    todo = [j for j in jobs.values() if j.metrics() is None]
+    todo = []
     for j in jobs.values():
-        if j.metrics() is not None:
+        problem = j.metrics_problem()
+        if problem is None:
             status[j.run] = "reused"
+            continue
+        todo.append(j)
+        if problem != "missing":
+            echo(f"[report] bad metrics, {'trained again' if train else 'not used'}: {problem}")
     echo(f"[report] {len(jobs)} runs: {len(jobs) - len(todo)} finished before, {len(todo)} to run")
     spent: list[float] = []
     for i, job in enumerate(todo, 1):
@@ -189,16 +210,14 @@ def run_all(jobs: dict[Run, Job], train: bool = True, echo=print) -> dict[Run, s
         )
         rec = execute(job)
         spent.append(rec["wall_time_s"])
-        ok = rec["returncode"] == 0 and job.metrics() is not None
+        problem = job.metrics_problem()
+        ok = rec["returncode"] == 0 and problem is None
         status[job.run] = "done" if ok else "failed"
+        why = f"exit {rec['returncode']}" if rec["returncode"] else f"metrics: {problem}"
         echo(
             f"[report] run {i}/{len(todo)} {'finished' if ok else 'FAILED'}: {job.name} in "
             f"{format_duration(rec['wall_time_s'])}"
-            + (
-                ""
-                if ok
-                else f" (exit {rec['returncode']}; {job.run_dir / 'train.log'}):\n{log_tail(job)}"
-            )
+            + ("" if ok else f" ({why}; {job.run_dir / 'train.log'}):\n{log_tail(job)}")
         )
     return status
 

@@ -65,6 +65,12 @@ def bevlab_values(
     if key not in m:
         out.status = f"no {key} in {job.run_dir.name}/metrics.json"
         return out
+    missing = [
+        f"{row.prefix}/IoU/{c}" for _, c in table.columns if f"{row.prefix}/IoU/{c}" not in m
+    ]
+    if missing:
+        out.status = f"no {missing[0]} in {job.run_dir.name}/metrics.json"
+        return out
     out.values = [100 * m[f"{row.prefix}/IoU/{c}"] for _, c in table.columns]
     out.mean = 100 * m[key]
     out.status = row.note

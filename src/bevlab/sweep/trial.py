@@ -3,7 +3,6 @@ trial's overrides (compose API), train and evaluate in the trial's run directory
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import optuna
@@ -11,6 +10,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from bevlab.config import CONF_DIR, check_same_run, config_hash, register_resolvers
+from bevlab.results import BadMetrics, final_step, read_metrics
 
 
 def compose_train(overrides: list[str]):
@@ -31,11 +31,16 @@ def train_trial(trial: optuna.Trial, overrides: list[str], monitor: str | None) 
     cfg = compose_train(overrides)
     run_dir = Path(cfg.paths.output_dir) / "sweep" / "runs" / config_hash(cfg)
     trial.set_user_attr("run_dir", str(run_dir))
-    done = run_dir / "metrics.json"
-    if done.is_file() and (run_dir / "config.yaml").is_file():
+    if (run_dir / "config.yaml").is_file():
         check_same_run(cfg, run_dir / "config.yaml")
-        print(f"[sweep] trial {trial.number}: reusing the finished run {run_dir}", flush=True)
-        return json.loads(done.read_text())
+        try:
+            done = read_metrics(run_dir / "metrics.json", final_step(cfg))
+            print(f"[sweep] trial {trial.number}: reusing the finished run {run_dir}", flush=True)
+            return done
+        except FileNotFoundError:
+            pass
+        except BadMetrics as e:
+            print(f"[sweep] trial {trial.number}: {e}: training it again", flush=True)
     callbacks = []
     if monitor:
         if cfg.trainer.val_every_n_epochs <= 0:
