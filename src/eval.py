@@ -10,12 +10,14 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
+from bevlab.cli import user_errors_in_one_line
 from bevlab.config import register_resolvers
 
 register_resolvers()
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="eval")
+@user_errors_in_one_line("eval")
 def main(cfg: DictConfig) -> None:
     from bevlab.run import evaluate_job
 

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from bevlab.sweep.spec import SpecError, load_spec
+from bevlab.sweep.storage import StorageError
 
 SWEEPS_DIR = Path(__file__).resolve().parents[1] / "sweeps"
 
@@ -21,24 +22,22 @@ def main(argv: list[str]) -> int:
         return 2
     import optuna
 
-    from bevlab.sweep.driver import load_study, run_sweep, summary
-    from bevlab.sweep.report import write_report
-
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    if report:
-        try:
-            study = load_study(spec, create=False)
-        except ValueError as e:
-            print(f"sweep: {e}", file=sys.stderr)
-            return 2
-        out = write_report(study, spec)
-        print(f"{summary(study)}; report in {out}")
-        return 0
     try:
-        study = run_sweep(spec)
+        return sweep(spec, report)
     except KeyboardInterrupt:
         print("sweep: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130
+    except (ValueError, OSError, StorageError) as e:
+        print(f"sweep: {e}", file=sys.stderr)  # a bad storage, a read-only output folder
+        return 2
+
+
+def sweep(spec, report: bool) -> int:
+    from bevlab.sweep.driver import load_study, run_sweep, summary
+    from bevlab.sweep.report import write_report
+
+    study = load_study(spec, create=False) if report else run_sweep(spec)
     out = write_report(study, spec)
     print(f"{summary(study)}; report in {out}")
     return 0

@@ -10,12 +10,14 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from bevlab.cli import user_errors_in_one_line
 from bevlab.config import check_same_run, register_resolvers
 
 register_resolvers()
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train")
+@user_errors_in_one_line("train")
 def main(cfg: DictConfig) -> None:
     from bevlab.run import train
 

@@ -135,9 +135,10 @@ def check_job(cfg: DictConfig) -> None:
     if cfg.mode not in MODES:
         raise ValueError(f"mode: expected one of {MODES}, got '{cfg.mode}'")
     if cfg.model.get("baseline") is not None:
+        group = str(cfg.model.baseline).lower()  # IPM: conf/model/ipm.yaml
         raise ValueError(
-            f"model={cfg.model.baseline}: a non-learned baseline has nothing to train; "
-            f"evaluate it with 'python src/eval.py model={cfg.model.baseline}'"
+            f"model={group}: a non-learned baseline has nothing to train; "
+            f"evaluate it with 'python src/eval.py model={group}'"
         )
     for key in ("trainer.max_steps", "trainer.ckpt_every", "data.batch_size"):
         value = OmegaConf.select(cfg, key)

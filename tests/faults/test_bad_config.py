@@ -1,11 +1,17 @@
 """Impossible config values fail before any work, naming the key and what was expected;
 a non-finite loss stops with step, term and batch ids, or is skipped and counted."""
 
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 import torch
 
 from bevlab.run import train
 from tests.helpers import smoke_config
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _cfg(tmp, *overrides):
@@ -36,6 +42,16 @@ def _cfg(tmp, *overrides):
         (["mode=teleport"], "mode: expected one of .*rendbev.*density"),
         (["trainer.on_nonfinite=ignore"], "on_nonfinite"),
         (["data.on_error=ignore"], "on_error"),
+        (["trainer.max_steps=abc"], "trainer.max_steps: expected an integer >= 1, got 'abc'"),
+        (["trainer.max_steps=0"], "trainer.max_steps: expected an integer >= 1, got 0"),
+        (["trainer.ckpt_every=1.5"], "trainer.ckpt_every: expected an integer"),
+        (["data.batch_size=0"], "data.batch_size: expected an integer >= 1"),
+        (
+            ["dataset=synthetic_kitti360", "loss=balanced_bce"],
+            "loss.terms.bce: BalancedBCE is a multilabel loss, but dataset 'synthetic_kitti360' "
+            "has multiclass labels",
+        ),
+        (["model=ipm"], "model=ipm: a non-learned baseline has nothing to train"),
     ],
 )
 def test_bad_config_fails_before_any_work(tmp_path, overrides, message):
@@ -45,6 +61,25 @@ def test_bad_config_fails_before_any_work(tmp_path, overrides, message):
     assert not (tmp_path / "checkpoints").exists(), "work started before the config was checked"
     assert not (tmp_path / "cache").exists(), (
         "the dataset was generated before the config was checked"
+    )
+
+
+@pytest.mark.parametrize(
+    "overrides, n",
+    [
+        (["data.batch_size=9"], "8"),
+        (["mode=supervised", "ablation.label_fraction=0.25"], "2 labelled"),
+    ],
+)
+def test_a_batch_larger_than_the_training_split_stops_before_training(tmp_path, overrides, n):
+    with pytest.raises(ValueError, match=f"data.batch_size: .* is more than the {n}"):
+        train(
+            _cfg(tmp_path, *overrides, *([] if "data" in overrides[0] else ["data.batch_size=3"])),
+            tmp_path / "r",
+        )
+    assert (
+        not (tmp_path / "r" / "checkpoints").exists()
+        and not (tmp_path / "r" / "metrics.json").exists()
     )
 
 
@@ -93,3 +128,37 @@ def test_nonfinite_loss_skip_counts_it(tmp_path, monkeypatch):
     run.mkdir()
     m = train(_cfg(tmp_path, "trainer.on_nonfinite=skip"), run)
     assert m["nonfinite_skipped"] == 1 and m["step"] == 4
+
+
+def _cli(script, tmp_path, *overrides):
+    return subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "src" / script),
+            "profile=smoke",
+            f"paths.output_dir={tmp_path}/out",
+            f"paths.cache_dir={tmp_path}/cache",
+            *overrides,
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize(
+    "script, overrides, message",
+    [
+        ("train.py", ["trainer.max_steps=abc"], "train: trainer.max_steps: expected an integer"),
+        ("train.py", ["model=ipm"], "train: model=ipm: a non-learned baseline"),
+        ("eval.py", ["ckpt_path={tmp}"], "eval: ckpt_path: {tmp} is a directory"),
+        ("eval.py", ["ckpt_path={tmp}/nope.ckpt"], "eval: ckpt_path: {tmp}/nope.ckpt is missing"),
+    ],
+    ids=["max_steps", "baseline", "ckpt-dir", "ckpt-missing"],
+)
+def test_entry_points_say_it_in_one_line_and_exit_2(tmp_path, script, overrides, message):
+    r = _cli(script, tmp_path, *[o.format(tmp=tmp_path) for o in overrides])
+    assert r.returncode == 2, r.stderr[-3000:]
+    assert message.format(tmp=tmp_path) in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "cache").exists(), "work started before the check"

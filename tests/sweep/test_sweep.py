@@ -85,6 +85,59 @@ def test_bad_specs_name_the_key(tmp_path, change, message):
         load_spec([f"sweep={path}"], tmp_path)
 
 
+def test_params_on_the_command_line_replace_the_files(tmp_path):
+    path = _toy(tmp_path)
+    with pytest.raises(SpecError, match="'params' is empty"):
+        load_spec([f"sweep={path}", "params={}"], tmp_path)
+    spec, _ = load_spec([f"sweep={path}", "params={y: {choices: [5, 6]}}"], tmp_path)
+    assert [p.name for p in spec.params] == ["y"]
+    spec, _ = load_spec([f"sweep={path}", "params.x.choices=[7,8]"], tmp_path)  # a key: merged
+    assert [(p.name, p.choices) for p in spec.params] == [("x", (7, 8))]
+
+
+def _sweep_cli(*args):
+    return subprocess.run(
+        [sys.executable, str(ROOT / "src" / "sweep.py"), *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        timeout=120,
+    )
+
+
+@pytest.mark.parametrize(
+    "storage, message",
+    [
+        ("postgresql+nodriver://x@127.0.0.1:1/db", "storage=postgresql+nodriver"),
+        ("redis:/nowhere", "expected journal:<path> or a database URL"),
+    ],
+)
+def test_a_bad_storage_url_is_one_line_and_exit_2(tmp_path, storage, message):
+    r = _sweep_cli(f"sweep={_toy(tmp_path)}", f"storage={storage}")
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert r.stderr.startswith("sweep: ") and message in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_read_only_output_folder_is_one_line_and_exit_2(tmp_path):
+    out = tmp_path / "ro"
+    out.mkdir()
+    out.chmod(0o555)
+    try:
+        if os.access(out, os.W_OK):  # root ignores the mode bits: make it a read-only mount
+            r = subprocess.run(["mount", "--bind", "-o", "ro", str(out), str(out)], check=False)
+            if r.returncode != 0:
+                pytest.skip("cannot make a read-only folder here")
+        r = _sweep_cli(f"sweep={_toy(tmp_path, output_dir=str(out))}")
+        assert r.returncode == 2, r.stderr[-2000:]
+        assert r.stderr.startswith("sweep: ") and str(out) in r.stderr
+        assert "Traceback" not in r.stderr
+    finally:
+        subprocess.run(["umount", str(out)], check=False, capture_output=True)
+        out.chmod(0o755)
+
+
 def test_unknown_sweep_lists_the_available_ones():
     with pytest.raises(SpecError, match="available: .*sequence_length"):
         load_spec(["sweep=nope"], ROOT / "sweeps")

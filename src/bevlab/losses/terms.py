@@ -45,6 +45,7 @@ class BalancedBCE(nn.Module):
     with ``set_counts``; 1 until then), averaged over valid elements and classes."""
 
     name = "bce"
+    multilabel = True  # the label kind it takes (checked against the dataset's)
 
     def __init__(self, num_classes: int):
         super().__init__()

@@ -215,6 +215,10 @@ def load_spec(args: list[str], sweeps_dir: Path) -> tuple[SweepSpec, bool]:
         available = sorted(p.stem for p in sweeps_dir.glob("*.yaml"))
         raise SpecError(f"sweep={name}: no file {path}; available: {available}")
     node = OmegaConf.merge(OmegaConf.load(path), cli)
+    for a in spec_args:  # a whole mapping given (params={...}) replaces the file's
+        key = a.split("=", 1)[0]
+        if "." not in key and OmegaConf.is_dict(cli.get(key)):
+            node[key] = cli[key]
     raw = OmegaConf.to_container(node, resolve=False)  # ${...} is for the trial configs
     unknown = set(raw) - SPEC_KEYS
     if unknown:

@@ -18,11 +18,17 @@ from optuna.storages import JournalStorage, RDBStorage
 from optuna.storages.journal import JournalFileBackend
 
 
+class StorageError(RuntimeError):
+    """A storage that cannot be opened (a bad URL, an unreachable server, a read-only
+    folder): one line naming it."""
+
+
 def open_storage(url: str | None, study_dir: Path) -> optuna.storages.BaseStorage:
-    if url is None:
-        study_dir.mkdir(parents=True, exist_ok=True)
-        url = f"sqlite:///{study_dir / 'optuna.db'}"
+    shown = url or f"sqlite:///{study_dir / 'optuna.db'}"
     try:
+        if url is None:
+            study_dir.mkdir(parents=True, exist_ok=True)
+            url = shown
         if url.startswith("journal:"):
             path = Path(url[len("journal:") :])
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -34,7 +40,8 @@ def open_storage(url: str | None, study_dir: Path) -> optuna.storages.BaseStorag
             return _rdb(url, {"connect_args": {"timeout": 60}})
         return _rdb(url, {"pool_pre_ping": True})
     except Exception as e:
-        raise RuntimeError(f"storage={url}: cannot open the Optuna storage: {e}") from e
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise StorageError(f"storage={shown}: cannot open the Optuna storage: {first}") from e
 
 
 def _rdb(url: str, engine_kwargs: dict, attempts: int = 5) -> RDBStorage:
