@@ -15,6 +15,7 @@ from bevlab.data.datamodule import collate
 from bevlab.data.encodings import write_png
 from bevlab.data.synthetic import SyntheticSequences, TargetConfig
 from bevlab.run import build_datamodule, train
+from bevlab.world.writer import META_KEYS
 from tests.helpers import smoke_config
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -68,7 +69,42 @@ def _bad_bits(root):
     return f, "label bits beyond"
 
 
-CASES = [_truncate, _missing_depth, _nan_pose, _wrong_size, _bad_bits]
+def _grey_rgb(root):
+    f = _seq(root) / "rgb" / "000001.png"
+    write_png(f, np.zeros((32, 64), np.uint8))  # 1 channel where RGB belongs
+    return f, "expected an 8-bit RGB image"
+
+
+def _eight_bit_depth(root):
+    f = _seq(root) / "depth_pred" / "000001.png"
+    write_png(f, np.full((32, 64), 20, np.uint8))  # would decode as 0.08 m everywhere
+    return f, "expected a 16-bit single-channel PNG, got uint8"
+
+
+def _grey_rgb_of_another_frame(root):
+    f = _seq(root) / "rgb" / "000002.png"
+    write_png(f, np.zeros((32, 64), np.uint8))
+    return f, "expected an 8-bit RGB image"
+
+
+def _nan_K(root):
+    f = _seq(root) / "meta.json"
+    meta = json.loads(f.read_text())
+    meta["K"][0][0] = float("nan")
+    f.write_text(json.dumps(meta))
+    return f, "K is not a finite 3x3 matrix"
+
+
+CASES = [
+    _truncate,
+    _missing_depth,
+    _nan_pose,
+    _wrong_size,
+    _bad_bits,
+    _grey_rgb,
+    _eight_bit_depth,
+    _nan_K,
+]
 
 
 def _corrupt(clean, tmp_path, case):
@@ -99,13 +135,32 @@ def test_skip_drops_and_lists_the_sample(clean, tmp_path, case):
         root, "train", TargetConfig(offsets=(0,)), load_bev=case is _bad_bits, on_error="skip"
     )
     bad = _sample_of(ds, _seq(root))
-    batch = collate([ds[bad], ds[(bad + 1) % len(ds)]])
+    good = next(i for i, (seq, _) in enumerate(ds.index) if seq != _seq(root).name)
+    batch = collate([ds[bad], ds[good]])
     assert len(batch["meta"]) == 1 and batch["image"].shape[0] == 1
     assert len(batch["skipped"]) == 1 and msg in batch["skipped"][0]
 
 
-def test_training_with_skip_runs_and_prints_the_list(clean, tmp_path, capsys):
-    root, f, _ = _corrupt(clean, tmp_path, _truncate)
+def test_metadata_without_a_key_names_the_file_and_the_key(clean, tmp_path):
+    root = tmp_path / "data"
+    shutil.copytree(clean, root)
+    f = _seq(root) / "meta.json"
+    meta = json.loads(f.read_text())
+    del meta["seq_id"]
+    f.write_text(json.dumps(meta))
+    with pytest.raises(
+        ValueError, match=r"incomplete sequence metadata: keys \['seq_id'\] missing"
+    ):
+        SyntheticSequences(root, "train", TargetConfig(offsets=(0,)))
+    n, problems = check_dataset(root)
+    assert problems == [
+        f"{f}: incomplete metadata: keys ['seq_id'] missing (expected {list(META_KEYS)})"
+    ]
+
+
+@pytest.mark.parametrize("case", [_truncate, _grey_rgb], ids=["truncated", "grey-rgb"])
+def test_training_with_skip_runs_and_prints_the_list(clean, tmp_path, capsys, case):
+    root, f, _ = _corrupt(clean, tmp_path, case)
     run = tmp_path / "run"
     run.mkdir()
     m = train(_cfg(tmp_path, f"dataset.root={root}", "data.on_error=skip"), run)
@@ -117,14 +172,18 @@ def test_training_with_skip_runs_and_prints_the_list(clean, tmp_path, capsys):
 def test_check_reports_every_problem_at_once(clean, tmp_path):
     root = tmp_path / "data"
     shutil.copytree(clean, root)
-    files = [case(root)[0] for case in (_truncate, _missing_depth, _bad_bits)]
+    found = [case(root) for case in (_truncate, _missing_depth, _bad_bits)]
+    found.append(_grey_rgb_of_another_frame(root))
+    f = _seq(root) / "depth" / "000001.png"  # the true depth, beside the missing predicted one
+    write_png(f, np.full((32, 64), 20, np.uint8))
+    found.append((f, "expected a 16-bit single-channel PNG"))
     n, problems = check_dataset(root)
-    assert n >= 2 and len(problems) == 3
-    for f in files:
-        assert any(str(f) in p for p in problems)
+    assert n >= 2 and len(problems) == 5, problems
+    for f, msg in found:
+        assert any(str(f) in p and msg in p for p in problems), (f, msg, problems)
     r = subprocess.run(
         [sys.executable, "-m", "bevlab.data.check", f"root={root}"], capture_output=True, text=True
     )
-    assert r.returncode == 1 and "3 problem(s)" in r.stdout
+    assert r.returncode == 1 and "5 problem(s)" in r.stdout
     n, problems = check_dataset(clean)
     assert problems == []

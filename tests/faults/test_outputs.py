@@ -1,0 +1,80 @@
+"""Output files on a full disk and on a shared machine: a failed write leaves nothing
+behind and says, in one line, which folder is full and how much the file needs; every
+file bevlab writes has the mode the process' umask gives (others may read results)."""
+
+import contextlib
+import json
+import os
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bevlab.data.encodings import DiskFullError, atomic_write_bytes
+from bevlab.run import train
+from tests.helpers import smoke_config
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@contextlib.contextmanager
+def small_disk(path: Path, size: str):
+    """A tmpfs of ``size`` mounted at ``path`` (root on Linux; skipped elsewhere)."""
+    path.mkdir(parents=True, exist_ok=True)
+    r = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True
+    )
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a small file system here: {r.stderr.decode().strip()}")
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", "-l", str(path)], capture_output=True)
+
+
+def test_a_full_disk_at_a_checkpoint_leaves_nothing_and_says_so_in_one_line(tmp_path):
+    # the smoke model's checkpoint is about 37 MB: it cannot fit in 20 MB
+    with small_disk(tmp_path / "out", "20m") as out:
+        cmd = [
+            sys.executable,
+            str(ROOT / "src" / "train.py"),
+            "profile=smoke",
+            "trainer.max_steps=2",
+            f"paths.output_dir={out}",
+            f"paths.cache_dir={tmp_path}/cache",
+        ]
+        for _ in range(2):  # the rerun meets the same, not a disk kept full by the first
+            r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+            assert r.returncode == 2, r.stderr[-3000:]
+            (ckpts,) = out.glob("train/rendbev/*/checkpoints")
+            line = f"train: {ckpts}: no space left on the device for last.ckpt (needs about "
+            assert line in r.stderr and "MiB free" in r.stderr, r.stderr[-3000:]
+            assert "Traceback" not in r.stderr
+            assert list(ckpts.iterdir()) == [], "a partial checkpoint was left behind"
+            used = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+            assert used < 1_000_000, f"{used} bytes left on the small disk"
+
+
+def test_a_full_disk_at_a_small_file_leaves_nothing(tmp_path):
+    with small_disk(tmp_path / "disk", "1m") as disk:
+        (disk / "filler").write_bytes(b"x" * (1024 * 1024 - 8192))
+        with pytest.raises(DiskFullError, match=f"{disk}: no space left on the device for m.json"):
+            atomic_write_bytes(disk / "m.json", b"y" * 200_000)
+        assert sorted(p.name for p in disk.iterdir()) == ["filler"]
+
+
+def test_results_get_the_umask_mode_not_0600(tmp_path):
+    old = os.umask(0o022)
+    try:
+        run = tmp_path / "r"
+        train(smoke_config(tmp_path, ["trainer.max_steps=2"]), run)
+        for name in ("metrics.json", "class_weights.json", "checkpoints/last.ckpt"):
+            mode = stat.S_IMODE((run / name).stat().st_mode)
+            assert mode == 0o644, f"{name}: {oct(mode)}"
+        os.umask(0o077)  # a private umask is respected too
+        atomic_write_bytes(tmp_path / "private.json", json.dumps({}).encode())
+        assert stat.S_IMODE((tmp_path / "private.json").stat().st_mode) == 0o600
+    finally:
+        os.umask(old)

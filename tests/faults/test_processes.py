@@ -1,0 +1,106 @@
+"""Processes on a shared machine: a run directory is used by one process at a time (a
+second one says which process holds it), and the world generator's workers die with
+the process that started them."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bevlab.config import overrides_hash
+from bevlab.run_lock import RunDirLocked, hold_run_dir
+from tests.helpers import smoke_config
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(") ")[-1][0] != "Z"  # a zombie has exited
+    except FileNotFoundError:
+        return False
+
+
+def _children(pid: int) -> list[int]:
+    r = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
+    return [int(p) for p in r.stdout.split()]
+
+
+def test_a_second_run_in_the_same_directory_names_the_holder_and_exits(tmp_path):
+    cfg = smoke_config(tmp_path)
+    # the run directory of these overrides (paths are volatile: not in its name)
+    run_dir = Path(cfg.paths.output_dir) / "train" / "rendbev" / overrides_hash("profile=smoke")
+    cmd = [
+        sys.executable,
+        str(ROOT / "src" / "train.py"),
+        "profile=smoke",
+        f"paths.output_dir={cfg.paths.output_dir}",
+        f"paths.cache_dir={cfg.paths.cache_dir}",
+    ]
+    with hold_run_dir(run_dir):  # this process stands for the first run
+        r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr[-3000:]
+    assert f"train: {run_dir}: already in use by pid {os.getpid()}" in r.stderr
+    assert not (run_dir / "checkpoints").exists() and not (run_dir / "csv").exists()
+    assert not (run_dir / "metrics.json").exists()
+
+
+HOLDER = """
+import sys, time
+from bevlab.config import overrides_hash
+from bevlab.run_lock import hold_run_dir
+with hold_run_dir(sys.argv[1]):
+    print("holding", flush=True)
+    time.sleep(600)
+"""
+
+
+def test_a_killed_holder_leaves_no_stale_lock(tmp_path):
+    p = subprocess.Popen(
+        [sys.executable, "-c", HOLDER, str(tmp_path)], stdout=subprocess.PIPE, text=True
+    )
+    assert p.stdout.readline().strip() == "holding"
+    with pytest.raises(RunDirLocked, match=f"in use by pid {p.pid}"):
+        with hold_run_dir(tmp_path):
+            pass
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    with hold_run_dir(tmp_path):
+        pass
+
+
+def test_killing_the_generator_ends_its_workers(tmp_path):
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "bevlab.world.generate",
+            "workers=2",  # quick sizes: minutes of work, so it is killed midway
+            f"paths.cache_dir={tmp_path}/cache",
+            f"paths.output_dir={tmp_path}/out",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.time() + 120
+    workers: list[int] = []
+    while len(workers) < 2 and time.time() < deadline and p.poll() is None:
+        time.sleep(0.2)
+        workers = _children(p.pid)
+    assert len(workers) >= 2, "the generator started no worker processes"
+    time.sleep(2)  # the workers are rendering
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    deadline = time.time() + 20
+    while any(_alive(w) for w in workers) and time.time() < deadline:
+        time.sleep(0.2)
+    left = [w for w in workers if _alive(w)]
+    for w in left:
+        os.kill(w, signal.SIGKILL)
+    assert not left, f"workers {left} outlived the generator"
