@@ -450,7 +450,7 @@ def train_shared_stage(stage: DictConfig, stage_dir: Path) -> tuple[str, dict]:
     """Train a stage that recipes share in its stable directory, unless it finished there
     (its ``metrics.json`` passes ``read_metrics`` at the stage's last step; a bad one is
     named and the stage resumes); returns its last checkpoint and its metrics."""
-    with hold_run_dir(stage_dir):
+    with hold_run_dir(stage_dir, wait=True):
         try:
             return str(stage_dir / "checkpoints" / "last.ckpt"), read_metrics(
                 stage_dir / "metrics.json", int(stage.trainer.max_steps)
@@ -553,9 +553,7 @@ def make_trainer(
 
 def fit(trainer: L.Trainer, task: L.LightningModule, dm: BEVDataModule, run_dir: Path) -> None:
     """``trainer.fit``, resuming from ``run_dir/checkpoints/last.ckpt`` if present (at any
-    step: the datamodule's state puts the sampler where the run stopped). A fit that ends
-    before ``max_steps`` (and was not interrupted) is a RuntimeError: nothing untrained is
-    evaluated or reported."""
+    step: the datamodule's state puts the sampler where the run stopped)."""
     last = run_dir / "checkpoints" / "last.ckpt"
     try:
         with warnings.catch_warnings():
@@ -564,20 +562,16 @@ def fit(trainer: L.Trainer, task: L.LightningModule, dm: BEVDataModule, run_dir:
             trainer.fit(task, datamodule=dm, ckpt_path=str(last) if last.is_file() else None)
     except SIGTERMException:
         raise SystemExit(143) from None  # checkpoint saved by SaveOnInterrupt
-    step = trained_step(trainer, last)
-    if step < trainer.max_steps:
+
+
+def check_trained(step: int, cfg: DictConfig, run_dir: Path) -> None:
+    """A fit that ended before ``trainer.max_steps`` (and was not interrupted) is a
+    RuntimeError: nothing untrained is evaluated or reported."""
+    if step < cfg.trainer.max_steps:
         raise RuntimeError(
             f"{run_dir}: training stopped at step {step} of trainer.max_steps="
-            f"{trainer.max_steps}; no metrics written"
+            f"{cfg.trainer.max_steps}; no metrics written"
         )
-
-
-def trained_step(trainer: L.Trainer, last: Path) -> int:
-    """The step training reached: the trainer's, or under a spawned strategy (the fit ran
-    in child processes) that of their last checkpoint."""
-    if "Spawn" not in type(trainer.strategy).__name__:
-        return int(trainer.global_step)
-    return int(AtomicCheckpointIO().load_checkpoint(last)["global_step"]) if last.is_file() else 0
 
 
 def check_training_split(cfg: DictConfig, dm: BEVDataModule) -> None:
@@ -622,6 +616,7 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
         task.load_model_weights(str(last))
         ck = AtomicCheckpointIO().load_checkpoint(last)
         step, epoch = int(ck["global_step"]), int(ck["epoch"])
+    check_trained(step, cfg, run_dir)
     res = evaluate(cfg, dm, task, "val")
     names, objs = list(cfg.dataset.class_names), list(cfg.dataset.object_classes)
     metrics = flat_metrics(res.pop("model"), names, objs, "val")
@@ -685,6 +680,7 @@ def train_density(cfg: DictConfig, run_dir: Path, callbacks: list | None = None)
     timer = StepTimer()
     trainer = make_trainer(cfg, run_dir, timer, callbacks)
     fit(trainer, task, dm, run_dir)
+    check_trained(int(trainer.global_step), cfg, run_dir)
     task.eval()
     skipped: list[str] = []
     with torch.no_grad():

@@ -4,7 +4,8 @@ Two identical commands started at once share one stable run directory: both woul
 its ``train.log``, logs and checkpoints. ``hold_run_dir`` takes an exclusive ``flock`` on
 ``<run_dir>/.lock`` (the file holds the owner's pid and host); a second process fails at
 once with ``RunDirLocked`` naming the holder. The kernel releases the lock when its holder
-exits, however it exits, so a killed run never leaves a stale lock. Only the rank-0
+exits, however it exits, so a killed run never leaves a stale lock. A stage shared by
+several recipes waits for the lock instead, then reuses what the holder trained. Only the rank-0
 process of a multi-process (DDP) launch takes it: the other ranks run the same command.
 """
 
@@ -27,9 +28,10 @@ def _is_secondary_rank() -> bool:
 
 
 @contextlib.contextmanager
-def hold_run_dir(run_dir: Path) -> Iterator[None]:
+def hold_run_dir(run_dir: Path, wait: bool = False) -> Iterator[None]:
     """Hold ``run_dir``'s lock for the ``with`` block; ``RunDirLocked`` if another
-    process holds it."""
+    process holds it, or with ``wait`` (a stage that several recipes share: the second
+    one reuses what the first trains) wait for it, saying for whom."""
     if _is_secondary_rank():
         yield
         return
@@ -43,10 +45,13 @@ def hold_run_dir(run_dir: Path) -> Iterator[None]:
         except BlockingIOError:
             f.seek(0)
             holder = f.read().strip() or "another process"
-            raise RunDirLocked(
-                f"{run_dir}: already in use by {holder} (the same command is running); wait "
-                f"for it to finish, or stop it and rerun to resume"
-            ) from None
+            if not wait:
+                raise RunDirLocked(
+                    f"{run_dir}: already in use by {holder} (the same command is running); "
+                    f"wait for it to finish, or stop it and rerun to resume"
+                ) from None
+            print(f"{run_dir}: in use by {holder}; waiting for it to finish", flush=True)
+            fcntl.flock(f, fcntl.LOCK_EX)
         f.seek(0)
         f.truncate()
         f.write(f"pid {os.getpid()} on {socket.gethostname()}\n")

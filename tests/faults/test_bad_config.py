@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import lightning as L
 import pytest
 import torch
 
@@ -162,3 +163,17 @@ def test_entry_points_say_it_in_one_line_and_exit_2(tmp_path, script, overrides,
     assert r.returncode == 2, r.stderr[-3000:]
     assert message.format(tmp=tmp_path) in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "cache").exists(), "work started before the check"
+
+
+class StopAt(L.Callback):
+    """Ends the fit early, as an early-stopping or a buggy callback would."""
+
+    def on_train_batch_end(self, trainer, *args):
+        trainer.should_stop = trainer.global_step >= 2
+
+
+def test_a_fit_that_ends_short_of_max_steps_reports_nothing(tmp_path):
+    run = tmp_path / "r"
+    with pytest.raises(RuntimeError, match=r"training stopped at step 2 of trainer.max_steps=4"):
+        train(_cfg(tmp_path), run, callbacks=[StopAt()])
+    assert not (run / "metrics.json").exists()

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -72,6 +73,19 @@ def test_a_killed_holder_leaves_no_stale_lock(tmp_path):
     p.wait()
     with hold_run_dir(tmp_path):
         pass
+
+
+def test_a_shared_stage_waits_for_its_holder(tmp_path, capsys):
+    p = subprocess.Popen(
+        [sys.executable, "-c", HOLDER, str(tmp_path)], stdout=subprocess.PIPE, text=True
+    )
+    assert p.stdout.readline().strip() == "holding"
+    threading.Timer(1.0, p.kill).start()
+    t0 = time.time()
+    with hold_run_dir(tmp_path, wait=True):
+        waited = time.time() - t0
+    p.wait()
+    assert waited >= 0.9 and f"in use by pid {p.pid}" in capsys.readouterr().out
 
 
 def test_killing_the_generator_ends_its_workers(tmp_path):

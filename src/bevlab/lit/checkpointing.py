@@ -119,6 +119,10 @@ class LastCheckpoint(L.Callback):
         trainer.save_checkpoint(self.path)
         self.saved_step = trainer.global_step
 
+    def on_train_start(self, trainer: L.Trainer, pl_module) -> None:
+        if trainer.ckpt_path is not None:  # resumed: that step is on disk already
+            self.saved_step = trainer.global_step
+
     def on_train_batch_end(self, trainer: L.Trainer, *args) -> None:
         if self.every > 0 and trainer.global_step % self.every == 0:
             self._save(trainer)

@@ -24,6 +24,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from bevlab.config import CONF_DIR, config_hash
+from bevlab.data.encodings import atomic_write_bytes
 from bevlab.report.tables import Run, Table
 from bevlab.results import BadMetrics, final_step, read_metrics
 from bevlab.sweep.trial import compose_train
@@ -169,7 +170,7 @@ def execute(job: Job) -> dict:
         "hardware": hardware(),
         "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
-    (job.run_dir / "report_run.json").write_text(json.dumps(rec, indent=1))
+    atomic_write_bytes(job.run_dir / "report_run.json", json.dumps(rec, indent=1).encode())
     return rec
 
 
