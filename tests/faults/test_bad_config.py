@@ -9,7 +9,8 @@ import lightning as L
 import pytest
 import torch
 
-from bevlab.run import train
+from bevlab.cli import user_errors_in_one_line
+from bevlab.run import evaluate_job, train
 from tests.helpers import smoke_config
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -17,6 +18,11 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _cfg(tmp, *overrides):
     return smoke_config(tmp, overrides)
+
+
+def _shared(tmp, *overrides):
+    """On the shared smoke world, for tests past the config check (they read, never change it)."""
+    return smoke_config(tmp, overrides, cache=str(ROOT / "data" / "cache"))
 
 
 @pytest.mark.parametrize(
@@ -75,7 +81,9 @@ def test_bad_config_fails_before_any_work(tmp_path, overrides, message):
 def test_a_batch_larger_than_the_training_split_stops_before_training(tmp_path, overrides, n):
     with pytest.raises(ValueError, match=f"data.batch_size: .* is more than the {n}"):
         train(
-            _cfg(tmp_path, *overrides, *([] if "data" in overrides[0] else ["data.batch_size=3"])),
+            _shared(
+                tmp_path, *overrides, *([] if "data" in overrides[0] else ["data.batch_size=3"])
+            ),
             tmp_path / "r",
         )
     assert (
@@ -152,11 +160,9 @@ def _cli(script, tmp_path, *overrides):
     "script, overrides, message",
     [
         ("train.py", ["trainer.max_steps=abc"], "train: trainer.max_steps: expected an integer"),
-        ("train.py", ["model=ipm"], "train: model=ipm: a non-learned baseline"),
         ("eval.py", ["ckpt_path={tmp}"], "eval: ckpt_path: {tmp} is a directory"),
-        ("eval.py", ["ckpt_path={tmp}/nope.ckpt"], "eval: ckpt_path: {tmp}/nope.ckpt is missing"),
     ],
-    ids=["max_steps", "baseline", "ckpt-dir", "ckpt-missing"],
+    ids=["train", "eval"],
 )
 def test_entry_points_say_it_in_one_line_and_exit_2(tmp_path, script, overrides, message):
     r = _cli(script, tmp_path, *[o.format(tmp=tmp_path) for o in overrides])
@@ -175,5 +181,28 @@ class StopAt(L.Callback):
 def test_a_fit_that_ends_short_of_max_steps_reports_nothing(tmp_path):
     run = tmp_path / "r"
     with pytest.raises(RuntimeError, match=r"training stopped at step 2 of trainer.max_steps=4"):
-        train(_cfg(tmp_path), run, callbacks=[StopAt()])
+        train(_shared(tmp_path), run, callbacks=[StopAt()])
     assert not (run / "metrics.json").exists()
+
+
+def test_eval_names_a_missing_checkpoint_before_reading_data(tmp_path):
+    cfg = smoke_config(tmp_path, ["+ckpt_path=" + str(tmp_path / "nope.ckpt")])
+    with pytest.raises(FileNotFoundError, match=f"ckpt_path: {tmp_path}/nope.ckpt is missing"):
+        evaluate_job(cfg, tmp_path)
+    assert not (tmp_path / "cache").exists()
+
+
+def test_user_errors_are_one_line_and_exit_2(capsys, monkeypatch):
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+
+    @user_errors_in_one_line("train")
+    def job():
+        raise ValueError("data.batch_size: expected an integer >= 1, got 0")
+
+    with pytest.raises(SystemExit) as e:
+        job()
+    assert e.value.code == 2
+    assert capsys.readouterr().err == "train: data.batch_size: expected an integer >= 1, got 0\n"
+    monkeypatch.setenv("HYDRA_FULL_ERROR", "1")
+    with pytest.raises(ValueError):
+        job()

@@ -19,6 +19,11 @@ from tests.helpers import smoke_config
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def _cfg(tmp_path, overrides=()):
+    """The smoke job writing under ``tmp_path``, on the shared smoke world (not modified here)."""
+    return smoke_config(tmp_path, overrides, cache=str(ROOT / "data" / "cache"))
+
+
 def _step(path):
     return torch.load(path, map_location="cpu", weights_only=True)["global_step"]
 
@@ -36,25 +41,26 @@ class Crash(L.Callback):
 
 def test_last_ckpt_is_the_final_step_and_the_only_file(tmp_path):
     run = tmp_path / "r"
-    train(smoke_config(tmp_path, ["trainer.max_steps=3"]), run)  # ckpt_every=2
+    train(_cfg(tmp_path, ["trainer.max_steps=3"]), run)  # ckpt_every=2
     ckpts = sorted(p.name for p in (run / "checkpoints").iterdir())
     assert ckpts == ["last.ckpt"], ckpts
-    assert _step(run / "checkpoints" / "last.ckpt") == 3
+    # what resuming reads: the whole Lightning checkpoint (optimiser, schedule, loops,
+    # datamodule position, random states) under weights_only=True
+    ck = AtomicCheckpointIO().load_checkpoint(run / "checkpoints" / "last.ckpt")
+    assert ck["global_step"] == 3 and "rng" in ck and "optimizer_states" in ck
     # rerunning the finished command trains nothing more and adds no file
-    m = train(smoke_config(tmp_path, ["trainer.max_steps=3"]), run)
+    m = train(_cfg(tmp_path, ["trainer.max_steps=3"]), run)
     assert m["step"] == 3
     assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["last.ckpt"]
 
 
 def test_finetune_starts_from_the_final_pretraining_step(tmp_path):
-    cfg = smoke_config(
+    cfg = _cfg(
         tmp_path, ["+experiment=nuscenes_5pct", "dataset=synthetic_nuscenes", "trainer.max_steps=3"]
     )
     train(cfg, tmp_path / "recipe")
-    init = Path(
-        smoke_config(tmp_path).paths.output_dir
-    )  # the pretraining's stable directory is under the output folder
-    (pre,) = (init / "train" / "pretrain").glob("*/checkpoints")
+    # the pretraining trains in its stable directory under the output folder
+    (pre,) = (Path(cfg.paths.output_dir) / "train" / "pretrain").glob("*/checkpoints")
     assert sorted(p.name for p in pre.iterdir()) == ["last.ckpt"]
     assert _step(pre / "last.ckpt") == 3
     ft = (tmp_path / "recipe" / "finetune" / "config.yaml").read_text()
@@ -64,12 +70,12 @@ def test_finetune_starts_from_the_final_pretraining_step(tmp_path):
 def test_a_mid_epoch_resume_reproduces_the_uninterrupted_run(tmp_path):
     # smoke: 8 training samples, batch 2 -> 4 steps an epoch; checkpoints every 2 steps
     over = ["trainer.max_steps=8"]
-    ref = train(smoke_config(tmp_path, over), tmp_path / "ref")
+    ref = train(_cfg(tmp_path, over), tmp_path / "ref")
     run = tmp_path / "crashed"
     with pytest.raises(RuntimeError, match="injected crash"):
-        train(smoke_config(tmp_path, over), run, callbacks=[Crash(at=3)])
+        train(_cfg(tmp_path, over), run, callbacks=[Crash(at=3)])
     assert _step(run / "checkpoints" / "last.ckpt") == 2  # mid-epoch
-    resumed = train(smoke_config(tmp_path, over), run)
+    resumed = train(_cfg(tmp_path, over), run)
     assert resumed["step"] == 8
     for k in ("val/mIoU", "val/IoU/drivable_area", "val/IoU/car", "val/IoU/walkway"):
         assert ref[k] == resumed[k], f"{k}: uninterrupted {ref[k]} vs resumed {resumed[k]}"
@@ -89,7 +95,7 @@ torch.save({"state_dict": {}, "x": Payload()}, sys.argv[1])
 
 
 def test_a_pickle_payload_as_last_ckpt_is_refused_not_run(tmp_path):
-    cfg = smoke_config(tmp_path, ["trainer.max_steps=2"])
+    cfg = _cfg(tmp_path, ["trainer.max_steps=2"])
     run = tmp_path / "r"
     (run / "checkpoints").mkdir(parents=True)
     marker = tmp_path / "payload_ran"
@@ -104,12 +110,3 @@ def test_a_pickle_payload_as_last_ckpt_is_refused_not_run(tmp_path):
     finally:
         del os.environ["TORCH_FORCE_NO_WEIGHTS_ONLY_LOAD"]
     assert not marker.exists(), "the pickled payload ran"
-
-
-def test_checkpoint_io_reads_what_it_writes_with_weights_only(tmp_path):
-    """A real Lightning checkpoint of bevlab (optimiser, schedule, loops, datamodule
-    position, random states) loads under weights_only=True."""
-    run = tmp_path / "r"
-    train(smoke_config(tmp_path, ["trainer.max_steps=2"]), run)
-    ck = AtomicCheckpointIO().load_checkpoint(run / "checkpoints" / "last.ckpt")
-    assert ck["global_step"] == 2 and "rng" in ck and "optimizer_states" in ck

@@ -43,18 +43,22 @@ def test_a_full_disk_at_a_checkpoint_leaves_nothing_and_says_so_in_one_line(tmp_
             "profile=smoke",
             "trainer.max_steps=2",
             f"paths.output_dir={out}",
-            f"paths.cache_dir={tmp_path}/cache",
+            f"paths.cache_dir={ROOT}/data/cache",
         ]
-        for _ in range(2):  # the rerun meets the same, not a disk kept full by the first
-            r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
-            assert r.returncode == 2, r.stderr[-3000:]
-            (ckpts,) = out.glob("train/rendbev/*/checkpoints")
-            line = f"train: {ckpts}: no space left on the device for last.ckpt (needs about "
-            assert line in r.stderr and "MiB free" in r.stderr, r.stderr[-3000:]
-            assert "Traceback" not in r.stderr
-            assert list(ckpts.iterdir()) == [], "a partial checkpoint was left behind"
+        r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 2, r.stderr[-3000:]
+        (run,) = out.glob("train/rendbev/*")
+        line = f"train: {run}/checkpoints: no space left on the device for last.ckpt (needs about "
+        assert line in r.stderr and "MiB free" in r.stderr, r.stderr[-3000:]
+        assert "Traceback" not in r.stderr
+        for attempt in ("first", "rerun"):  # the rerun meets the same, not a disk kept full
+            assert list((run / "checkpoints").iterdir()) == [], f"{attempt}: a partial checkpoint"
             used = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
-            assert used < 1_000_000, f"{used} bytes left on the small disk"
+            assert used < 1_000_000, f"{attempt}: {used} bytes left on the small disk"
+            if attempt == "first":
+                cfg = smoke_config(tmp_path, ["trainer.max_steps=2"], cache=f"{ROOT}/data/cache")
+                with pytest.raises(DiskFullError, match="no space left on the device for last"):
+                    train(cfg, run)
 
 
 def test_a_full_disk_at_a_small_file_leaves_nothing(tmp_path):
@@ -69,7 +73,7 @@ def test_results_get_the_umask_mode_not_0600(tmp_path):
     old = os.umask(0o022)
     try:
         run = tmp_path / "r"
-        train(smoke_config(tmp_path, ["trainer.max_steps=2"]), run)
+        train(smoke_config(tmp_path, ["trainer.max_steps=2"], cache=f"{ROOT}/data/cache"), run)
         for name in ("metrics.json", "class_weights.json", "checkpoints/last.ckpt"):
             mode = stat.S_IMODE((run / name).stat().st_mode)
             assert mode == 0o644, f"{name}: {oct(mode)}"

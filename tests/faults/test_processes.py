@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from bevlab.config import overrides_hash
+from bevlab.run import train
 from bevlab.run_lock import RunDirLocked, hold_run_dir
 from tests.helpers import smoke_config
 
@@ -33,27 +33,29 @@ def _children(pid: int) -> list[int]:
 
 
 def test_a_second_run_in_the_same_directory_names_the_holder_and_exits(tmp_path):
-    cfg = smoke_config(tmp_path)
-    # the run directory of these overrides (paths are volatile: not in its name)
-    run_dir = Path(cfg.paths.output_dir) / "train" / "rendbev" / overrides_hash("profile=smoke")
-    cmd = [
-        sys.executable,
-        str(ROOT / "src" / "train.py"),
-        "profile=smoke",
-        f"paths.output_dir={cfg.paths.output_dir}",
-        f"paths.cache_dir={cfg.paths.cache_dir}",
-    ]
-    with hold_run_dir(run_dir):  # this process stands for the first run
-        r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 2, r.stderr[-3000:]
-    assert f"train: {run_dir}: already in use by pid {os.getpid()}" in r.stderr
+    run_dir = tmp_path / "run"
+    holder = _hold(run_dir)  # the first run
+    try:
+        with pytest.raises(RunDirLocked, match=f"{run_dir}: already in use by pid {holder.pid}"):
+            train(smoke_config(tmp_path), run_dir)
+    finally:
+        holder.kill()
+        holder.wait()
     assert not (run_dir / "checkpoints").exists() and not (run_dir / "csv").exists()
-    assert not (run_dir / "metrics.json").exists()
+    assert not (run_dir / "metrics.json").exists() and not (tmp_path / "cache").exists()
+
+
+def _hold(run_dir):
+    """A process holding ``run_dir``'s lock until it is killed."""
+    p = subprocess.Popen(
+        [sys.executable, "-c", HOLDER, str(run_dir)], stdout=subprocess.PIPE, text=True
+    )
+    assert p.stdout.readline().strip() == "holding"
+    return p
 
 
 HOLDER = """
 import sys, time
-from bevlab.config import overrides_hash
 from bevlab.run_lock import hold_run_dir
 with hold_run_dir(sys.argv[1]):
     print("holding", flush=True)
@@ -62,10 +64,7 @@ with hold_run_dir(sys.argv[1]):
 
 
 def test_a_killed_holder_leaves_no_stale_lock(tmp_path):
-    p = subprocess.Popen(
-        [sys.executable, "-c", HOLDER, str(tmp_path)], stdout=subprocess.PIPE, text=True
-    )
-    assert p.stdout.readline().strip() == "holding"
+    p = _hold(tmp_path)
     with pytest.raises(RunDirLocked, match=f"in use by pid {p.pid}"):
         with hold_run_dir(tmp_path):
             pass
@@ -76,10 +75,7 @@ def test_a_killed_holder_leaves_no_stale_lock(tmp_path):
 
 
 def test_a_shared_stage_waits_for_its_holder(tmp_path, capsys):
-    p = subprocess.Popen(
-        [sys.executable, "-c", HOLDER, str(tmp_path)], stdout=subprocess.PIPE, text=True
-    )
-    assert p.stdout.readline().strip() == "holding"
+    p = _hold(tmp_path)
     threading.Timer(1.0, p.kill).start()
     t0 = time.time()
     with hold_run_dir(tmp_path, wait=True):
