@@ -23,3 +23,15 @@ def smoke_config(tmp, overrides=(), cache=None):
             *overrides,
         ]
     )
+
+
+def run_script(script: str, *args: str, timeout: int = 600):
+    """``python src/<script> <args>`` from the repository root, as a user types it; the
+    finished process with its text output."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    cmd = [sys.executable, str(root / "src" / script), *args]
+    return subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=timeout)

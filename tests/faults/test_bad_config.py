@@ -1,8 +1,6 @@
 """Impossible config values fail before any work, naming the key and what was expected;
 a non-finite loss stops with step, term and batch ids, or is skipped and counted."""
 
-import subprocess
-import sys
 from pathlib import Path
 
 import lightning as L
@@ -11,7 +9,7 @@ import torch
 
 from bevlab.cli import user_errors_in_one_line
 from bevlab.run import evaluate_job, train
-from tests.helpers import smoke_config
+from tests.helpers import run_script, smoke_config
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -140,19 +138,12 @@ def test_nonfinite_loss_skip_counts_it(tmp_path, monkeypatch):
 
 
 def _cli(script, tmp_path, *overrides):
-    return subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "src" / script),
-            "profile=smoke",
-            f"paths.output_dir={tmp_path}/out",
-            f"paths.cache_dir={tmp_path}/cache",
-            *overrides,
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
+    return run_script(
+        script,
+        "profile=smoke",
+        f"paths.output_dir={tmp_path}/out",
+        f"paths.cache_dir={tmp_path}/cache",
+        *overrides,
     )
 
 

@@ -7,14 +7,13 @@ import json
 import os
 import stat
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from bevlab.data.encodings import DiskFullError, atomic_write_bytes
 from bevlab.run import train
-from tests.helpers import smoke_config
+from tests.helpers import run_script, smoke_config
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,15 +36,13 @@ def small_disk(path: Path, size: str):
 def test_a_full_disk_at_a_checkpoint_leaves_nothing_and_says_so_in_one_line(tmp_path):
     # the smoke model's checkpoint is about 37 MB: it cannot fit in 20 MB
     with small_disk(tmp_path / "out", "20m") as out:
-        cmd = [
-            sys.executable,
-            str(ROOT / "src" / "train.py"),
+        r = run_script(
+            "train.py",
             "profile=smoke",
             "trainer.max_steps=2",
             f"paths.output_dir={out}",
             f"paths.cache_dir={ROOT}/data/cache",
-        ]
-        r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+        )
         assert r.returncode == 2, r.stderr[-3000:]
         (run,) = out.glob("train/rendbev/*")
         line = f"train: {run}/checkpoints: no space left on the device for last.ckpt (needs about "
