@@ -5,8 +5,9 @@ its ``train.log``, logs and checkpoints. ``hold_run_dir`` takes an exclusive ``f
 ``<run_dir>/.lock`` (the file holds the owner's pid and host); a second process fails at
 once with ``RunDirLocked`` naming the holder. The kernel releases the lock when its holder
 exits, however it exits, so a killed run never leaves a stale lock. A stage shared by
-several recipes waits for the lock instead, then reuses what the holder trained. Only the rank-0
-process of a multi-process (DDP) launch takes it: the other ranks run the same command.
+several recipes waits for the lock instead, then reuses what the holder trained. Only the
+rank-0 process of a multi-process (DDP) launch takes it: the other ranks run the same
+command.
 """
 
 from __future__ import annotations

@@ -1,9 +1,10 @@
 """Generate a synthetic dataset on disk: ``python -m bevlab.world.generate [dataset=...] [overrides]``.
 
 Parallel over towns (one process each, one thread per process: faster than threads on
-small machines; the workers die with the generating process, ``bevlab.lifetime``), resumable (finished sequences, those with a ``meta.json``, are
-skipped), with a progress bar. ``root`` defaults to the cache folder keyed by the spec
-hash, the same one the datamodule uses.
+small machines; the workers die with the generating process, ``bevlab.lifetime``),
+resumable (finished sequences, those with a ``meta.json``, are skipped), with a progress
+bar. ``root`` defaults to the cache folder keyed by the spec hash, the same one the
+datamodule uses.
 """
 
 from __future__ import annotations
