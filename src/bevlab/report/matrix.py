@@ -85,12 +85,12 @@ class Job:
     def metrics_problem(self) -> str | None:
         """Why the run has no usable metrics: "missing", or the file and its problems."""
         path = self.run_dir / "metrics.json"
-        if not path.is_file():
+        if not path.is_file():  # (before final_step: a planned job may have no config yet)
             return "missing"
         try:
             self._metrics = read_metrics(path, final_step(self.cfg))
             return None
-        except FileNotFoundError:
+        except FileNotFoundError:  # removed meanwhile
             return "missing"
         except BadMetrics as e:
             return str(e)
