@@ -31,6 +31,7 @@ data:
   num_workers: 1
   gen_workers: 2
   max_val_samples: null  # evaluate on the whole val split (world v2: 432 samples, for the intervals)
+  curve_samples: 48      # the learning curve's val samples (spread over the split; bevlab.lit.curve)
   on_error: stop         # stop | skip: a sample with a missing or bad file is skipped and listed
 eval:
   unproj_coarse: ${oc.select:dataset.unproj_coarse,1}   # depth unprojection's BEV: n x coarser cells

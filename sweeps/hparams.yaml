@@ -1,9 +1,8 @@
 # Tuning RendBEV: learning rate, weight decay, loss weights and ray samples of the
-# volumetric renderer; TPE with median pruning on val/mIoU after every epoch.
+# volumetric renderer; TPE with median pruning on the learning curve's val/mIoU.
 experiment: null
 overrides:
   - renderer=volumetric_step
-  - trainer.val_every_n_epochs=1
   - "+loss.terms.dice={term: {_target_: bevlab.losses.Dice, multilabel: ${dataset.multilabel}}, weight: 0.0}"
 params:
   optim.lr: {type: float, low: 3.0e-4, high: 1.0e-2, log: true}

@@ -14,6 +14,7 @@ dataset:
 trainer:
   max_steps: 4
   ckpt_every: 2
+  curve_every: 2
   progress_bar: false
 loss:
   compile: false      # compiling costs seconds a run: tests run eager
@@ -21,6 +22,7 @@ data:
   batch_size: 2
   num_workers: 0
   max_val_samples: 4
+  curve_samples: 2
 net:
   image_channels: 16
   voxel_channels: 8

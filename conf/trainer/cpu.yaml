@@ -8,6 +8,6 @@ deterministic: true
 threads: 2
 keep_freed_memory: true   # reuse freed CPU memory instead of unmapping it (bevlab.allocator; speed only)
 vis_every: 100
-val_every_n_epochs: 0   # validation during fit (logs val/mIoU; sweeps prune on it); 0 = only after fit
+curve_every: 50         # learning curve: val mIoU of data.curve_samples val samples every n steps (sweeps prune on it); 0: none
 strategy: auto
 on_nonfinite: stop       # stop | skip (skip the batch, count it in metrics.json)

@@ -8,6 +8,6 @@ deterministic: warn      # grid_sample's CUDA backward has no deterministic kern
 threads: 8
 keep_freed_memory: true   # reuse freed CPU memory instead of unmapping it (bevlab.allocator; speed only)
 vis_every: 1000
-val_every_n_epochs: 1
+curve_every: 1000        # learning curve: val mIoU every n steps (bevlab.lit.curve); 0: none
 strategy: auto
 on_nonfinite: stop       # stop | skip (skip the batch, count it in metrics.json)

@@ -27,7 +27,12 @@ run (these machines are noisy). Figures so far:
     * the training step and render+loss with glibc's default allocator (a fresh process)
       against this run's, which keeps freed memory for reuse as training does by default
       (``trainer.keep_freed_memory``, ``bevlab.allocator``; ``--allocator glibc`` runs
-      every figure with glibc's default).
+      every figure with glibc's default);
+    * this machine's peaks (matmul and 3x3 convolution in fp32 and bf16, copy bandwidth)
+      and the default training step's FLOPs, seconds and utilisation of them by phase
+      (forward, backward, optimiser) in fp32, bf16 autocast and channels-last memory
+      (``--only utilisation`` runs these and the next figure alone);
+    * scheduling: one run on all threads against two runs side by side on half each.
 A busy machine (1-minute load above a quarter of the cores before the run) is reported
 in the results and on the console: its figures are not comparable.
 """
@@ -389,6 +394,145 @@ def bench_step_options(device: str, sync, repeats: int = 5) -> dict:
     return out
 
 
+def cached_batch(cfg, device: str) -> dict:
+    """The first training batch of ``cfg``'s datamodule, on ``device``."""
+    from bevlab.run import build_datamodule
+
+    dm = build_datamodule(cfg, "rendbev")
+    dm.prepare_data()
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    return {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
+
+
+UTILISATION_VARIANTS = {  # name: (bf16 autocast, channels-last network and image)
+    "fp32": (False, False),
+    "fp32_channels_last": (False, True),
+    "bf16": (True, False),
+    "bf16_channels_last": (True, True),
+}
+
+
+def bench_utilisation(device: str, sync, rounds: int = 5) -> dict:
+    """The default job's training step (quick profile, one cached batch) in its three
+    phases (``bevlab.utilisation``): FLOPs, seconds and utilisation of this machine's
+    peaks (fp32 and bf16 matmul; the optimiser against the copy bandwidth), for fp32 as
+    trained by default and for bf16 autocast and channels-last memory, each alone and
+    together; variants are timed interleaved, round by round, so their ratios share the
+    machine's state."""
+    from bevlab.run import build_task
+    from bevlab.sweep.trial import compose_train
+    from bevlab.utilisation import (
+        PHASES,
+        count_phases,
+        cpu_features,
+        machine_peaks,
+        optimizer_bytes,
+        step_phases,
+    )
+
+    out = machine_peaks(device, sync) | (cpu_features() if device == "cpu" else {})
+    # without native bf16 (e.g. AVX2 only) a bf16 step takes minutes: not timed
+    native_bf16 = out["peak/matmul_bf16_gflops"] > out["peak/matmul_fp32_gflops"]
+    cfg = compose_train(["profile=quick"])
+    batch = cached_batch(cfg, device)
+    phases, opt_bytes = {}, 0
+    for name, (bf16, channels_last) in UTILISATION_VARIANTS.items():
+        if bf16 and not native_bf16:
+            out[f"util/{name}/skipped"] = (
+                f"bf16 matmul {out['peak/matmul_bf16_gflops']:.1f} GFLOP/s, below fp32's "
+                f"{out['peak/matmul_fp32_gflops']:.0f}: no native bf16 here, not timed"
+            )
+            continue
+        torch.manual_seed(0)
+        task = build_task(cfg, "rendbev").to(device).train()
+        b = dict(batch)
+        if channels_last:
+            task = task.to(memory_format=torch.channels_last)
+            b["image"] = b["image"].contiguous(memory_format=torch.channels_last)
+        opt = torch.optim.AdamW([p for p in task.parameters() if p.requires_grad], 1e-4)
+        phases[name] = step_phases(task, b, opt, bf16=bf16, sync=sync)
+        for p in PHASES:  # warm-up: compiled loss terms, oneDNN primitives, moments
+            phases[name][p]()
+        opt_bytes = optimizer_bytes(opt)
+    flops = count_phases(phases["fp32"])
+    times = {name: {p: [] for p in PHASES} for name in phases}
+    for _ in range(rounds):
+        for name, ph in phases.items():
+            for p in PHASES:
+                t = time.perf_counter()
+                ph[p]()
+                times[name][p].append(time.perf_counter() - t)
+    for p in PHASES:
+        out[f"util/{p}_gflop"] = flops[p] / 1e9
+    out["util/optimizer_mbytes"] = opt_bytes / 1e6
+    for name, ts in times.items():
+        for p in PHASES:
+            s = statistics.median(ts[p])
+            out[f"util/{name}/{p}_s"] = s
+            if p == "optimizer":
+                out[f"util/{name}/{p}_of_copy_bw"] = opt_bytes / s / 1e9 / out["peak/copy_gbps"]
+                continue
+            rate = flops[p] / s / 1e9
+            out[f"util/{name}/{p}_gflops"] = rate
+            out[f"util/{name}/{p}_of_fp32_peak"] = rate / out["peak/matmul_fp32_gflops"]
+            out[f"util/{name}/{p}_of_bf16_peak"] = rate / out["peak/matmul_bf16_gflops"]
+        step = sum(out[f"util/{name}/{p}_s"] for p in PHASES)
+        out[f"util/{name}/step_s"] = step
+        rate = (flops["forward"] + flops["backward"]) / step / 1e9
+        out[f"util/{name}/step_gflops"] = rate
+        out[f"util/{name}/step_of_fp32_peak"] = rate / out["peak/matmul_fp32_gflops"]
+        out[f"util/{name}/step_of_bf16_peak"] = rate / out["peak/matmul_bf16_gflops"]
+        out[f"util/{name}/step_vs_fp32"] = step / out.get("util/fp32/step_s", step)
+    return out
+
+
+def step_time(device: str, threads: int, steps: int = 4) -> float:
+    """Median seconds of the default job's fp32 training step on ``threads`` threads (one
+    cached batch); run alone in its process (``--step-time THREADS``)."""
+    from bevlab.run import build_task
+    from bevlab.sweep.trial import compose_train
+    from bevlab.utilisation import PHASES, step_phases
+
+    torch.set_num_threads(threads)
+    cfg = compose_train(["profile=quick"])
+    batch = cached_batch(cfg, device)
+    task = build_task(cfg, "rendbev").to(device).train()
+    opt = torch.optim.AdamW([p for p in task.parameters() if p.requires_grad], 1e-4)
+    ph = step_phases(task, batch, opt)
+    return timed(lambda: [ph[p]() for p in PHASES], repeats=steps, warmup=1)
+
+
+def bench_scheduling(device: str) -> dict:
+    """How the report's matrix uses a CPU: the training step on all of this machine's
+    threads (one run at a time) against two runs side by side on half the threads each
+    (two processes started together): matrix throughput of the pair over the single
+    run (> 1: running two at once finishes the matrix sooner)."""
+    threads = torch.get_num_threads()
+    half = max(1, threads // 2)
+
+    def launch(n: int) -> subprocess.Popen:
+        cmd = [sys.executable, "-m", "bevlab.bench", "--device", device, "--step-time", str(n)]
+        return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def result(proc: subprocess.Popen) -> float:
+        stdout, stderr = proc.communicate()
+        if proc.returncode:
+            raise RuntimeError(f"benchmark of the step time: {stderr[-2000:]}")
+        return float(stdout.strip().splitlines()[-1])
+
+    one = result(launch(threads))
+    pair = [launch(half), launch(half)]
+    pair_s = [result(p) for p in pair]
+    out = {
+        "schedule/threads": threads,
+        "schedule/one_run_step_s": one,
+        "schedule/pair_step_s": max(pair_s),
+        "schedule/pair_throughput_vs_one": 2 * one / max(pair_s),
+    }
+    return out
+
+
 def bench_allocator(device: str) -> dict:
     """The training step and render+loss at 1 and 8 target frames with glibc's default
     allocator, in a fresh process (``--allocator glibc --step-only``): what
@@ -569,6 +713,47 @@ def model_table(res: dict) -> list[str]:
     return lines
 
 
+def utilisation_table(res: dict) -> list[str]:
+    """The step's phases against this machine's peaks, per variant, and the scheduling."""
+    peaks = (
+        f"peaks here: matmul fp32 {res['peak/matmul_fp32_gflops']:.0f}, bf16 "
+        f"{res['peak/matmul_bf16_gflops']:.0f} GFLOP/s; 3x3 conv fp32 "
+        f"{res['peak/conv_fp32_gflops']:.0f}, bf16 {res['peak/conv_bf16_gflops']:.0f} GFLOP/s; "
+        f"copy {res['peak/copy_gbps']:.1f} GB/s"
+    )
+    cpu = f" on {res['cpu/model']} ({res['cpu/flags']})" if "cpu/model" in res else ""
+    lines = [
+        "",
+        f"Training step of the default job (quick) by phase{cpu}; {peaks}. FLOPs: forward "
+        f"{res['util/forward_gflop']:.1f}, backward {res['util/backward_gflop']:.1f} GFLOP; "
+        f"the optimiser moves {res['util/optimizer_mbytes']:.0f} MB.",
+        "",
+        "| variant | forward s (of fp32 / bf16 peak) | backward s (of fp32 / bf16 peak) "
+        "| optimiser s (of copy bandwidth) | step s | step / fp32 | step of bf16 peak |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name in UTILISATION_VARIANTS:
+        u = {k.split("/")[-1]: v for k, v in res.items() if k.startswith(f"util/{name}/")}
+        if "skipped" in u:
+            lines.append(f"| {name} | {u['skipped']} | | | | | |")
+            continue
+        lines.append(
+            f"| {name} | {u['forward_s']:.3f} ({u['forward_of_fp32_peak']:.0%} / "
+            f"{u['forward_of_bf16_peak']:.0%}) | {u['backward_s']:.3f} "
+            f"({u['backward_of_fp32_peak']:.0%} / {u['backward_of_bf16_peak']:.0%}) "
+            f"| {u['optimizer_s']:.3f} ({u['optimizer_of_copy_bw']:.0%}) | {u['step_s']:.3f} "
+            f"| {u['step_vs_fp32']:.2f}x | {u['step_of_bf16_peak']:.0%} |"
+        )
+    lines += [
+        "",
+        f"Scheduling: one run on {res['schedule/threads']} threads "
+        f"{res['schedule/one_run_step_s']:.2f} s per step; two runs side by side on half the "
+        f"threads each {res['schedule/pair_step_s']:.2f} s per step: matrix throughput "
+        f"{res['schedule/pair_throughput_vs_one']:.2f}x of one run at a time (> 1: run two).",
+    ]
+    return lines
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description="bevlab benchmarks")
     p.add_argument("--device", default="cpu")
@@ -581,6 +766,12 @@ def main(argv=None) -> None:
         help="keep freed memory for reuse as training does (bevlab.allocator), or glibc's default",
     )
     p.add_argument("--step-only", action="store_true", help="internal: step_figures as JSON")
+    p.add_argument("--step-time", type=int, help="internal: the step's seconds on N threads")
+    p.add_argument(
+        "--only",
+        choices=("utilisation",),
+        help="only the utilisation figures (peaks, the step's phases, scheduling)",
+    )
     a = p.parse_args(argv)
     if a.device == "cuda" and not torch.cuda.is_available():
         raise SystemExit("--device cuda: no CUDA device is available on this machine")
@@ -589,6 +780,9 @@ def main(argv=None) -> None:
     if a.step_only:
         sync = torch.cuda.synchronize if a.device == "cuda" else (lambda: None)
         print(json.dumps(step_figures(a.device, sync)))
+        return
+    if a.step_time:
+        print(step_time(a.device, a.step_time))
         return
     if a.one_model:
         name, size = a.one_model.split(":")
@@ -603,6 +797,16 @@ def main(argv=None) -> None:
         "threads": torch.get_num_threads(),
         "allocator": a.allocator,
     }
+    out = Path(a.out)
+    if a.only == "utilisation":
+        res.update(bench_utilisation(a.device, sync))
+        res.update(bench_scheduling(a.device))
+        out = out.with_name(f"{out.stem}_utilisation{out.suffix}")
+        atomic_write_bytes(out, json.dumps(res, indent=1).encode())
+        lines = utilisation_table(res)
+        atomic_write_bytes(out.with_suffix(".md"), ("\n".join(lines) + "\n").encode())
+        print("\n".join(lines))
+        return
     res.update(bench_world())
     torch.set_num_threads(res["threads"])
     res.update(bench_depth_renderer(a.device, sync))
@@ -615,7 +819,8 @@ def main(argv=None) -> None:
         res.update(bench_allocator(a.device))
     res.update(bench_train_memory())
     res.update(bench_models(a.device))
-    out = Path(a.out)
+    res.update(bench_utilisation(a.device, sync))
+    res.update(bench_scheduling(a.device))
     atomic_write_bytes(out, json.dumps(res, indent=1).encode())
 
     def option(name: str) -> str:
@@ -658,6 +863,7 @@ def main(argv=None) -> None:
             0, f"**Busy machine** (1-minute load {res['machine/load_1min']:.1f}): not comparable.\n"
         )
     lines += model_table(res)
+    lines += utilisation_table(res)
     atomic_write_bytes(out.with_suffix(".md"), ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))
 

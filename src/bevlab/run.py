@@ -33,6 +33,7 @@ from bevlab.data.vssim import viewpoint_name
 from bevlab.geometry import BEVGrid
 from bevlab.lit.callbacks import StepTimer, Visualiser
 from bevlab.lit.checkpointing import AtomicCheckpointIO, LastCheckpoint, SaveOnInterrupt
+from bevlab.lit.curve import LearningCurve
 from bevlab.lit.density_task import DensityFieldTask
 from bevlab.lit.task import BEVTask
 from bevlab.losses import count_multiclass, count_multilabel
@@ -60,6 +61,7 @@ def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> BEVD
         num_workers=cfg.data.num_workers,
         seed=cfg.seed,
         max_val_samples=cfg.data.max_val_samples,
+        curve_samples=cfg.data.get("curve_samples"),
         on_error=cfg.data.get("on_error", "stop"),
         target_images=mode == "density" or bool(cfg.data.get("target_images", False)),
     )
@@ -317,7 +319,7 @@ def evaluate(
         task.eval()
         meters["model"] = MaskedIoU(C, ml)
     per_sequence = {k: SequenceCounts() for k in meters}
-    loader = dm.val_dataloader() if split == "val" else dm.test_dataloader()
+    loader = dm.split_dataloader(split)
     skipped: list[str] = []
     seen: set[str] = set()
     for batch in loader:
@@ -454,7 +456,11 @@ def train_recipe(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) 
         counts.update({f"{name}/{k}": v for k, v in last_counts.items()})
     # the recipe's result is its last stage's, also unprefixed (DESIGN "Outputs")
     metrics.update(
-        {k: v for k, v in done.items() if k.startswith("val/") or k in ("step", "epoch")}
+        {
+            k: v
+            for k, v in done.items()
+            if k.startswith(("val/", "curve/")) or k in ("step", "epoch")
+        }
     )
     counts.update({k: v for k, v in last_counts.items() if k == "val"})
     write_json(run_dir / "stages.json", stage_dirs)
@@ -526,24 +532,40 @@ def configure_process(trainer: DictConfig) -> None:
         keep_freed_memory()
 
 
+def learning_curve(cfg: DictConfig, run_dir: Path) -> LearningCurve | None:
+    """The run's learning curve (``bevlab.lit.curve``): BEV jobs with
+    ``trainer.curve_every`` > 0; None otherwise."""
+    every = cfg.trainer.get("curve_every", 0)
+    if cfg.mode == "density" or not every:
+        return None
+    return LearningCurve(
+        run_dir / "curve.json", every, cfg.data.get("curve_samples"), cfg.trainer.max_steps
+    )
+
+
 def make_trainer(
-    cfg: DictConfig, run_dir: Path, timer: StepTimer, callbacks: list | None = None
+    cfg: DictConfig,
+    run_dir: Path,
+    timer: StepTimer,
+    callbacks: list | None = None,
+    curve: LearningCurve | None = None,
 ) -> L.Trainer:
     """The Lightning Trainer of a job: ``run_dir/checkpoints/last.ckpt`` every
     ``trainer.ckpt_every`` steps, when training ends and on SIGTERM / Ctrl-C, the step
-    timer, the visualiser (BEV jobs), a progress bar, the configured logger."""
+    timer, the visualiser (BEV jobs), a progress bar, the configured logger; with a
+    ``curve``, validation (of the datamodule's ``curve_set``) every ``curve.every`` steps."""
     last = run_dir / "checkpoints" / "last.ckpt"
     callbacks = [
         LastCheckpoint(last, cfg.trainer.ckpt_every),
         SaveOnInterrupt(last),
         timer,
         *(callbacks or []),
+        *([curve] if curve else []),
     ]
     if cfg.mode != "density":  # the visualiser draws BEV predictions
         callbacks.append(Visualiser(str(run_dir), cfg.trainer.get("vis_every", 0)))
     if cfg.trainer.progress_bar:
         callbacks.append(L.pytorch.callbacks.RichProgressBar())
-    val_every = cfg.trainer.val_every_n_epochs  # 0: evaluate only after fit
     logger = instantiate(cfg.logger, save_dir=str(run_dir)) if cfg.logger.get("_target_") else False
     return L.Trainer(
         accelerator=cfg.trainer.accelerator,
@@ -552,9 +574,9 @@ def make_trainer(
         strategy=cfg.trainer.get("strategy", "auto"),
         precision=cfg.trainer.precision,
         max_steps=cfg.trainer.max_steps,
-        val_check_interval=None,
-        check_val_every_n_epoch=val_every or None,
-        limit_val_batches=1.0 if val_every else 0,
+        val_check_interval=curve.every if curve else None,
+        check_val_every_n_epoch=None,
+        limit_val_batches=1.0 if curve else 0,
         num_sanity_val_steps=0,
         logger=logger,
         callbacks=callbacks,
@@ -624,7 +646,8 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
     task = build_task(cfg, mode, init_ckpt=init)
     weights = estimate_class_weights(task, dm, run_dir)
     timer = StepTimer()
-    trainer = make_trainer(cfg, run_dir, timer, callbacks)
+    curve = learning_curve(cfg, run_dir)
+    trainer = make_trainer(cfg, run_dir, timer, callbacks, curve)
     fit(trainer, task, dm, run_dir)
     last = run_dir / "checkpoints" / "last.ckpt"
     step, epoch = int(trainer.global_step), int(trainer.current_epoch)
@@ -645,6 +668,12 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
     counts.update(viewpoint_counts)
     write_json(run_dir / "counts.json", counts)  # before metrics.json: that marks the run done
     metrics.update(timer.summary(task))
+    if curve is not None:
+        final = {"step": step, "minutes": round(curve.train_seconds() / 60, 3)}
+        curve.write(final | {"mIoU": metrics["val/mIoU"]})
+        gain = curve.summary()["last_quarter_gain"]
+        metrics.update({"curve/last_quarter_gain": gain} if gain is not None else {})
+        metrics["curve/train_minutes"] = final["minutes"]
     metrics.update(
         {
             "step": step,
@@ -705,7 +734,7 @@ def train_density(cfg: DictConfig, run_dir: Path, callbacks: list | None = None)
     task.eval()
     skipped: list[str] = []
     with torch.no_grad():
-        for batch in dm.val_dataloader():
+        for batch in dm.split_dataloader("val"):
             skipped.extend(batch["skipped"])
             if batch["meta"]:
                 task.update_depth_metrics(task.render_depth(batch["image"], batch["K"]), batch)

@@ -121,3 +121,31 @@ def test_plan_trains_trend_rows_with_every_seed(tmp_path):
     dirs = {jobs[r].run_dir for r in runs}
     assert len(dirs) == 3 and all(jobs[r].cfg.seed == k for k, r in enumerate(runs))
     assert "3.8" in trends.TREND_TABLES
+
+
+def test_a_run_still_climbing_is_marked_against_the_seed_noise(tmp_path):
+    """Last-quarter gains of 3 and 5 points against a seed std of 10 points: at the
+    plateau; gains of 30 and 50 points: still climbing, marked in the table."""
+    from bevlab.report import write
+
+    t = tables.by_id("3.8")
+    row = next(r for r in t.rows if r.run == Run("seq_t"))
+    C = len(t.columns)
+    seq = [[600.0] * C, [0.0] * C, [600.0] * C]
+    for name, gains, climbing in (("flat", (0.03, 0.05), False), ("up", (0.3, 0.5), True)):
+        jobs = {}
+        for k, (iou, gain) in enumerate(zip((0.4, 0.6), gains)):
+            run = seeded(row.run, k)
+            job = _job(tmp_path / name, run, t, [iou] * C, _counts(t, {"s1": seq, "s2": seq}))
+            m = json.loads((job.run_dir / "metrics.json").read_text())
+            (job.run_dir / "metrics.json").write_text(
+                json.dumps(m | {"curve/last_quarter_gain": gain})
+            )
+            jobs[run] = job
+        r = values.bevlab_values(t, row, jobs, {}, seeds=2)
+        assert r.noise == pytest.approx(100 * np.std([0.4, 0.6], ddof=1))
+        assert r.gain == pytest.approx(100 * np.mean(gains)) and r.climbing is climbing
+        cells = write.cells(t, r)
+        assert (f"{row.method} ↑" in cells) is climbing
+        assert ("still climbing" in cells[-1]) is climbing
+        assert ("↑: still climbing" in write.statistics_caption(t, [r])) is climbing

@@ -39,6 +39,15 @@ def collate(samples: list[dict]) -> dict:
     return out
 
 
+def spread_subset(ds, n: int | None):
+    """``n`` samples of ``ds`` spread evenly over its index (every sequence and town
+    represented), or ``ds`` itself when ``n`` is unset or not smaller."""
+    if not n or len(ds) <= n:
+        return ds
+    step = len(ds) / n
+    return ds.select([ds.index[int(i * step)] for i in range(n)])
+
+
 def report_skipped(messages: list[str], where: str) -> None:
     """Print the bad samples skipped in an epoch or an evaluation, each file once."""
     if messages:
@@ -67,6 +76,7 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
         num_workers: int = 2,
         seed: int = 0,
         max_val_samples: int | None = None,
+        curve_samples: int | None = None,
         on_error: str = "stop",
         target_images: bool = False,
     ):
@@ -82,6 +92,9 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
         self.fraction, self.fraction_rule = label_fraction, fraction_rule
         self.batch_size, self.num_workers = batch_size, num_workers
         self.seed, self.max_val_samples, self.on_error = seed, max_val_samples, on_error
+        if curve_samples is not None and curve_samples < 1:
+            raise ValueError(f"data.curve_samples: expected an integer >= 1, got {curve_samples}")
+        self.curve_samples = curve_samples
         self._resume_at: tuple[int, int] | None = None  # (epoch, samples consumed) of a resume
 
     @abc.abstractmethod
@@ -105,16 +118,17 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
                 self.train_set = self.train_set.select(self.labelled(self.train_set))
         self.val_set = self._eval_set("val")
         self.test_set = self._eval_set("test") if self.has_split("test") else self.val_set
+        self.curve_set = spread_subset(self.val_set, self.curve_samples)
 
     def _eval_set(self, split: str):
         depth = "gt" if self.mode == "density" else "pred"
         ds = self.make_split(split, TargetConfig(offsets=(0,), depth_source=depth), train=False)
-        if self.max_val_samples and len(ds) > self.max_val_samples:
-            step = len(ds) / self.max_val_samples
-            ds = ds.select([ds.index[int(i * step)] for i in range(self.max_val_samples)])
-        return ds
+        return spread_subset(ds, self.max_val_samples)
 
     def _loader(self, ds, shuffle: bool) -> DataLoader:
+        """Training (``shuffle``) or evaluation loader; an evaluation loader draws its
+        workers' seed from its own generator, so validating during fit leaves the
+        training's random stream as it is."""
         return DataLoader(
             ds,
             batch_size=self.batch_size,
@@ -123,6 +137,7 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
             collate_fn=collate,
             persistent_workers=self.num_workers > 0,
             drop_last=shuffle,
+            generator=None if shuffle else torch.Generator().manual_seed(self.seed),
         )
 
     def train_dataloader(self) -> DataLoader:
@@ -148,10 +163,16 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
             self._resume_at = (state["epoch"], state["batches"] * state["batch_size"])
 
     def val_dataloader(self) -> DataLoader:
-        return self._loader(self.val_set, False)
+        """What validation during fit reads (the learning curve, ``bevlab.lit.curve``):
+        ``curve_set``, the whole val split when ``curve_samples`` is unset."""
+        return self._loader(self.curve_set, False)
 
     def test_dataloader(self) -> DataLoader:
         return self._loader(self.test_set, False)
+
+    def split_dataloader(self, split: str) -> DataLoader:
+        """The whole evaluation split ``val`` or ``test`` (up to ``max_val_samples``)."""
+        return self._loader(self.val_set if split == "val" else self.test_set, False)
 
 
 class SyntheticDataModule(BEVDataModule):

@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
             write.header(t),
             [write.cells(t, r) for r in rows],
         )
-    sections.append(make_figures(res, jobs, out))
+    sections.append(make_figures(res, jobs, out, [t for t in chosen if t.id in res], seeds))
     sections.append(write.runs_section(jobs, status))
     sections.append(
         write.trends_section(trends.check_trends(res, "bevlab"), trends.check_trends(res, "thesis"))
@@ -100,15 +100,25 @@ def main(argv: list[str] | None = None) -> int:
     return 1 if failed else 0
 
 
-def make_figures(res: dict, jobs: dict, out: Path) -> str:
-    """Draw the figures; one that fails is reported (in tables.md and on the console) and
-    the report is written all the same."""
+def make_figures(
+    res: dict, jobs: dict, out: Path, shown: list[tables.Table], seeds: dict[str, int]
+) -> str:
+    """Draw the figures, and the learning curves of each ``shown`` table; one that fails
+    is reported (in tables.md and on the console) and the report is written all the same."""
     made, failed = [], []
     qual = next((j for r, j in jobs.items() if r.experiment == "nuscenes_5pct"), None)
+    curves = [
+        (
+            f"learning_curves_{t.id.replace('.', '_')}.png",
+            lambda t=t: figures.learning_curves_figure(t, jobs, seeds.get(t.id, 1), out),
+        )
+        for t in shown
+    ]
     for name, draw in (
         ("label_fraction.png", lambda: figures.label_fraction_figure(res, out)),
         ("viewpoints.png", lambda: figures.viewpoint_figure(res, out)),
         ("qualitative.png", lambda: qual and figures.qualitative_figure(qual.run_dir, out)),
+        *curves,
     ):
         try:
             if draw():

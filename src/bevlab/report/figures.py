@@ -166,3 +166,60 @@ def qualitative_figure(run_dir: Path, out: Path, samples: int = 3) -> Path | Non
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def curve_file(run_dir: Path, prefix: str) -> Path | None:
+    """The ``curve.json`` behind a row's numbers: a recipe stage's (``<stage>/val``, or
+    the last stage for ``val``, from ``stages.json``) or the run's own."""
+    stages = run_dir / "stages.json"
+    if stages.is_file():
+        dirs = json.loads(stages.read_text())
+        stage = prefix.split("/")[0] if prefix.endswith("/val") else list(dirs)[-1]
+        path = Path(dirs[stage]) / "curve.json" if stage in dirs else None
+    else:
+        path = run_dir / "curve.json"
+    return path if path is not None and path.is_file() else None
+
+
+def learning_curves_figure(table, jobs: dict, seeds: int, out: Path) -> Path | None:
+    """The table's trained rows as learning curves: val mIoU of the curve's samples
+    against training minutes, one line per seed, the whole-split result at the end as a
+    dot; ``learning_curves_<table>.png``, or None when no row has a curve."""
+    from bevlab.report.tables import seeded
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    drawn = 0
+    for i, row in enumerate(r for r in table.rows if r.run is not None and not r.published):
+        colour = f"C{i % 10}"
+        for k in range(seeds):
+            job = jobs.get(seeded(row.run, k))
+            path = curve_file(job.run_dir, row.prefix) if job is not None else None
+            if path is None:
+                continue
+            c = json.loads(path.read_text())
+            pts = c["points"]
+            label = f"{row.group} {row.method}".strip() if k == 0 else None
+            ax.plot(
+                [p["minutes"] for p in pts],
+                [100 * p["mIoU"] for p in pts],
+                "-",
+                color=colour,
+                alpha=0.8,
+                label=label,
+            )
+            if c.get("final"):
+                ax.plot(c["final"]["minutes"], 100 * c["final"]["mIoU"], "o", color=colour)
+            drawn += 1
+    if not drawn:
+        plt.close(fig)
+        return None
+    ax.set_xlabel("training minutes (validation excluded)")
+    ax.set_ylabel("val mIoU (%)")
+    ax.set_title(f"Table {table.id}: learning curves (dots: the whole val split)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    path = out / f"learning_curves_{table.id.replace('.', '_')}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -37,6 +37,14 @@ class RowValues:
     samples: int | None = None  # evaluation samples and sequences the numbers rest on
     sequences: int | None = None
     extra_est: Estimate | None = None  # the extra column with its replicates
+    gain: float | None = None  # bevlab: mIoU points its last quarter of training gained
+    noise: float | None = None  # bevlab: the seed noise the gain is read against (points)
+
+    @property
+    def climbing(self) -> bool:
+        """Still climbing: the last quarter of training gained more than the seed noise
+        (``bevlab.lit.curve``); False when either is unknown."""
+        return self.gain is not None and self.noise is not None and self.gain > self.noise
 
     def _scored(self) -> list[bool]:
         return self.scored if self.scored is not None else [True] * len(self.values)
@@ -167,8 +175,33 @@ def bevlab_values(
         out.std = float(per_seed.std(ddof=1)) if len(finished) > 1 else None
     else:
         notes.append("every class too rare to score")
+    plateau(out, row, [job for job, _ in finished])
+    if out.climbing:
+        notes.append(f"still climbing: +{out.gain:.1f} in the last quarter (noise {out.noise:.1f})")
     out.status = "; ".join(notes)
     return out
+
+
+def plateau(out: RowValues, row: Row, jobs: list[Job]) -> None:
+    """The row's plateau figures, for rows of a trained model (``[<stage>/]val`` and
+    viewpoint prefixes, not the baselines): the mean over seeds of the runs' last-quarter
+    gain (``[<stage>/]curve/last_quarter_gain``, points) and the seed noise, the standard
+    deviation over seeds, or with one seed half the width of the row's interval."""
+    if row.prefix.endswith("val"):
+        key = row.prefix.removesuffix("val") + "curve/last_quarter_gain"
+    elif row.prefix.startswith("viewpoint/"):
+        key = "curve/last_quarter_gain"
+    else:
+        return
+    gains = [j.metrics().get(key) for j in jobs]
+    if not gains or any(g is None for g in gains):
+        return
+    out.gain = 100 * float(np.mean(gains))
+    if out.std is not None:
+        out.noise = out.std
+    elif out.mean is not None and out.reps is not None:
+        lo, hi = out.estimate().interval()
+        out.noise = (hi - lo) / 2
 
 
 def table_values(

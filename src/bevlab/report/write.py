@@ -46,7 +46,7 @@ def cells(table: Table, r: RowValues) -> list[str]:
     mean = _fmt(r.mean)
     if r.mean is not None and r.source == "bevlab":
         mean += (f" ± {r.std:.1f}" if r.std is not None else "") + _interval(r.estimate())
-    out += [r.method, r.source, *cols, mean]
+    out += [r.method + (" ↑" if r.climbing else ""), r.source, *cols, mean]
     if table.extra in ("delta", "drop"):
         out.append(
             ""
@@ -90,6 +90,12 @@ def statistics_caption(table: Table, rows: list[RowValues]) -> str:
         f"({REPLICATES} replicates)",
     ]
     text = "; ".join(parts) + "."
+    if any(r.climbing for r in ours):
+        text += (
+            " ↑: still climbing, its last quarter of training gained more val mIoU (the "
+            "learning curve's samples) than the seed noise (the standard deviation over "
+            "seeds; one seed: half the interval)."
+        )
     if rare:
         text += (
             f" Too rare to score (fewer than {MIN_CELLS} valid true cells in the split), left "

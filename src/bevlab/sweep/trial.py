@@ -40,10 +40,10 @@ def train_trial(trial: optuna.Trial, overrides: list[str], monitor: str | None) 
             print(f"[sweep] trial {trial.number}: {e}: training it again", flush=True)
     callbacks = []
     if monitor:
-        if cfg.trainer.val_every_n_epochs <= 0:
+        if cfg.trainer.get("curve_every", 0) <= 0:
             raise ValueError(
-                "pruning needs intermediate values: set trainer.val_every_n_epochs >= 1 in the "
-                "sweep's overrides (or pruner.name: none)"
+                "pruning needs intermediate values: set trainer.curve_every >= 1 (validation "
+                "every n steps) in the sweep's overrides (or pruner.name: none)"
             )
         callbacks.append(PyTorchLightningPruningCallback(trial, monitor=monitor))
     run_dir.mkdir(parents=True, exist_ok=True)
