@@ -290,7 +290,8 @@ def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
     assert ours, md
     csv = (tmp_path / "reports" / "smoke" / "table_4_2.csv").read_text().splitlines()
     assert len(csv) == 1 + 16 and csv[0].startswith("method,source,Road,Sidew.")
-    for fig in ("label_fraction.png", "viewpoints.png", "qualitative.png"):
+    figs = ("label_fraction.png", "viewpoints.png", "qualitative.png", "learning_curves_3_1.png")
+    for fig in (*figs, "learning_curves_4_2.png"):
         assert (tmp_path / "reports" / "smoke" / fig).stat().st_size > 1000
     # each run's peak memory is its own (its metrics.json), not this process' at the fork
     records = list(tmp_path.rglob("report_run.json"))
@@ -349,7 +350,8 @@ def test_smoke_matrix_of_every_table(tmp_path):
         n_ours = sum(1 for line in rows.splitlines() if ",bevlab," in line)
         assert n_ours == sum(1 for r in t.rows if not r.published)
         assert n_thesis == (len(values.paper_rows(t)) if t.thesis else 0) or t.id.startswith("4.2-")
-    assert "bevlab **not measured**" not in md
+    # every trend's runs were there; smoke's 4 val samples leave some means too rare to score
+    assert "bevlab **not measured** (missing" not in md
 
 
 @pytest.mark.parametrize(
