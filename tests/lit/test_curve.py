@@ -61,7 +61,9 @@ def test_a_resumed_run_continues_its_curve(tmp_path, cache):
     train(smoke_config(run, ["trainer.curve_every=2"], cache=str(cache)), run)
     first = json.loads((run / "curve.json").read_text())["points"]
     # the same run trained on to step 6: resumes from the checkpoint at step 4
-    train(smoke_config(run, ["trainer.curve_every=2", "trainer.max_steps=6"], cache=str(cache)), run)
+    train(
+        smoke_config(run, ["trainer.curve_every=2", "trainer.max_steps=6"], cache=str(cache)), run
+    )
     c = json.loads((run / "curve.json").read_text())
     assert [p["step"] for p in c["points"]] == [2, 4, 6]
     assert c["points"][:2] == first
