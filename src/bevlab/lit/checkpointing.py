@@ -116,7 +116,7 @@ class LastCheckpoint(L.Callback):
         self.saved_step = -1
 
     def _save(self, trainer: L.Trainer) -> None:
-        trainer.save_checkpoint(self.path)
+        trainer.save_checkpoint(self.path, weights_only=False)  # all of it: a resume needs it
         self.saved_step = trainer.global_step
 
     def on_train_start(self, trainer: L.Trainer, pl_module) -> None:
@@ -141,7 +141,7 @@ class SaveOnInterrupt(L.Callback):
         if not isinstance(exception, (SIGTERMException, KeyboardInterrupt)):
             return  # a failure: keep the last good checkpoint, do not save this state
         what = "SIGTERM" if isinstance(exception, SIGTERMException) else "interrupt"
-        trainer.save_checkpoint(self.path)
+        trainer.save_checkpoint(self.path, weights_only=False)
         print(
             f"{what} at step {trainer.global_step}: saved {self.path}; "
             f"rerun the same command to resume",
