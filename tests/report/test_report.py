@@ -351,7 +351,8 @@ def test_smoke_matrix_of_every_table(tmp_path):
         assert n_ours == sum(1 for r in t.rows if not r.published)
         assert n_thesis == (len(values.paper_rows(t)) if t.thesis else 0) or t.id.startswith("4.2-")
     # every trend's runs were there; smoke's 4 val samples leave some means too rare to score
-    assert "bevlab **not measured** (missing" not in md
+    reasons = re.findall(r"bevlab \*\*not measured\*\* \((.*?)\)\. Thesis:", md)
+    assert all(r.endswith("every class of the mean is too rare to score") for r in reasons), reasons
 
 
 @pytest.mark.parametrize(
