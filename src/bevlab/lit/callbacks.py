@@ -74,7 +74,7 @@ class Visualiser(L.Callback):
             return
         with torch.no_grad():
             bev = pl_module(batch)[:1]
-            panels = [batch["image"][0].permute(1, 2, 0).mul(255).byte().numpy()]
+            panels = [batch["image"][0].permute(1, 2, 0).mul(255).byte().cpu().numpy()]
             panels.append(self._classes(bev[0], pl_module.multilabel)[::-1])
             if pl_module.renderer is not None and "tgt_depth" in batch:
                 first = {k: v[:1] for k, v in batch.items() if torch.is_tensor(v)}
@@ -88,7 +88,7 @@ class Visualiser(L.Callback):
                 pv, valid = pl_module.render(first, bev, flow)
                 s = pl_module.ray_stride
                 tgt = batch["tgt_semantics"][0, 0][..., ::s, ::s]
-                mask = (valid[0, 0] & batch["tgt_valid"][0, 0, ::s, ::s]).numpy()[..., None]
+                mask = (valid[0, 0] & batch["tgt_valid"][0, 0, ::s, ::s]).cpu().numpy()[..., None]
                 panels.append(self._classes(pv[0, 0], pl_module.multilabel) * mask)
                 panels.append(self._classes(tgt, pl_module.multilabel, is_target=True) * mask)
         h = max(p.shape[0] for p in panels)
@@ -102,17 +102,21 @@ class Visualiser(L.Callback):
 
     @staticmethod
     def _classes(x: torch.Tensor, multilabel: bool, is_target: bool = False) -> np.ndarray:
-        """(C, H, W) scores or targets -> (H, W, 3) colour image of the shown class."""
+        """(C, H, W) scores or targets on any device -> (H, W, 3) colour image (numpy) of the
+        shown class."""
         if is_target and not multilabel:
             ids = x.long()
         elif multilabel:
             on = x.bool() if is_target else x > 0
             ids = torch.where(
                 on.any(0),
-                (on.long() * torch.arange(1, on.shape[0] + 1)[:, None, None]).max(0).values - 1,
-                torch.full(on.shape[1:], 255),
+                (on.long() * torch.arange(1, on.shape[0] + 1, device=x.device)[:, None, None])
+                .max(0)
+                .values
+                - 1,
+                torch.full(on.shape[1:], 255, device=x.device),
             )
         else:
             ids = x.argmax(0)
         C = x.shape[0] if x.dim() == 3 else 32
-        return colour_ids(ids.numpy(), C)
+        return colour_ids(ids.cpu().numpy(), C)
