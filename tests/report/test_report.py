@@ -290,8 +290,8 @@ def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
     assert ours, md
     csv = (tmp_path / "reports" / "smoke" / "table_4_2.csv").read_text().splitlines()
     assert len(csv) == 1 + 16 and csv[0].startswith("method,source,Road,Sidew.")
-    figs = ("label_fraction.png", "viewpoints.png", "qualitative.png", "learning_curves_3_1.png")
-    for fig in (*figs, "learning_curves_4_2.png"):
+    figs = ("label_fraction.png", "viewpoints.png", "qualitative.png")
+    for fig in (*figs, "learning_curves_3_1.png", "learning_curves_4_2.png"):
         assert (tmp_path / "reports" / "smoke" / fig).stat().st_size > 1000
     # each run's peak memory is its own (its metrics.json), not this process' at the fork
     records = list(tmp_path.rglob("report_run.json"))
