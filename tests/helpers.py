@@ -35,3 +35,17 @@ def run_script(script: str, *args: str, timeout: int = 600):
     root = Path(__file__).resolve().parents[1]
     cmd = [sys.executable, str(root / "src" / script), *args]
     return subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=timeout)
+
+
+def refused(capsys, argv: list[str], pattern: str) -> str:
+    """``python -m bevlab.data.prepare`` refuses ``argv``: exit 2 and one stderr line that
+    matches ``pattern`` (no traceback); the line."""
+    import re
+
+    from bevlab.data.prepare import main
+
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(pattern, err), err
+    return err

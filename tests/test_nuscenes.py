@@ -98,6 +98,13 @@ def test_missing_dataset_names_root_and_what_is_missing(tmp_path):
         NuScenesIndex(tmp_path, "v1.0-trainval")
 
 
+def test_missing_trainval_names_the_version_on_disk(nusc_root):
+    with pytest.raises(
+        FileNotFoundError, match=r"this root holds v1.0-mini: set dataset.version=v1.0-mini;"
+    ):
+        NuScenesIndex(nusc_root, "v1.0-trainval")
+
+
 def test_pv_ground_truth_is_refused(nusc_root):
     with pytest.raises(ValueError, match=r"pv_source=gt: nuScenes has no perspective-view"):
         _ds(nusc_root, targets=TargetConfig(pv_source="gt"))
@@ -125,7 +132,8 @@ def test_partial_dataset_stops_with_what_is_missing_and_the_command(nusc_root, t
     with pytest.raises(
         FileNotFoundError,
         match=r"PON BEV labels in .*: 1 of 3 files missing \(e.g. \['.*sd_cam_0_3.png'\]\); "
-        r"python -m bevlab.data.prepare nuscenes_labels --root .* --version v1.0-mini$",
+        r"python -m bevlab.data.prepare nuscenes_labels --root .* --version v1.0-mini, or "
+        r"set dataset.labels_root to the folder of labels made by PON's script$",
     ):
         _ds(root, with_targets=False)
     (root / "bevlab" / "depth" / "metric3d_giant2" / "sd_cam_0_4.png").unlink()

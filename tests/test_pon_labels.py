@@ -13,6 +13,7 @@ from bevlab.data.nuscenes import PON_CLASSES
 from bevlab.data.pon_labels import PON_GRID, load_map_layers
 from bevlab.data.prepare import main
 from tests.fixtures import nuscenes as fx
+from tests.helpers import refused
 
 
 @pytest.fixture(scope="module")
@@ -85,16 +86,13 @@ def test_map_expansion_before_1_3_reads_the_same(generated, tmp_path):
     assert len(new["drivable_area"]) == 1 and len(new["walkway"][0].interiors) == 1
 
 
-def test_missing_map_expansion_says_what_to_download(generated, tmp_path):
+def test_missing_map_expansion_says_what_to_download(generated, tmp_path, capsys):
     root, _, _ = generated
     copy = tmp_path / "n"
     shutil.copytree(root, copy, ignore=shutil.ignore_patterns("generated"))
     shutil.rmtree(copy / "maps" / "expansion")
-    with pytest.raises(
-        FileNotFoundError,
-        match=r"singapore-onenorth.json: missing; download the nuScenes map expansion",
-    ):
-        main(["nuscenes_labels", "--root", str(copy), "--version", "v1.0-mini"])
+    refused(capsys, ["nuscenes_labels", "--root", str(copy), "--version", "v1.0-mini"],
+            r"singapore-onenorth.json: missing; download the nuScenes map expansion")  # fmt: skip
 
 
 def test_the_reader_trains_on_generated_labels(generated):

@@ -11,6 +11,7 @@ from bevlab.data.nuscenes import NuScenesIndex
 from bevlab.data.prepare import main
 from bevlab.data.prepare_depth import CANONICAL_FOCAL, INPUT_HW
 from tests.fixtures.nuscenes import FX, H, W, write_nuscenes
+from tests.helpers import refused
 
 HUBCONF = '''
 import torch
@@ -82,27 +83,30 @@ def test_every_frame_gets_metric_depth_by_the_canonical_focal_rule(setup):
     assert main(_args(root, hub, ckpt)) == 0
 
 
-def test_checkpoint_without_the_models_weights_is_refused(setup, tmp_path):
+def test_checkpoint_without_the_models_weights_is_refused(setup, tmp_path, capsys):
     root, hub, _ = setup
     bad = tmp_path / "empty.pth"
     torch.save({"model_state_dict": {}}, bad)
-    with pytest.raises(
-        ValueError,
-        match=r"empty.pth: 1 weights of metric3d_vit_giant2 are not in the checkpoint.*'w'",
-    ):
-        main(_args(root, hub, bad))
+    refused(capsys, _args(root, hub, bad),
+            r"empty.pth: 1 weights of metric3d_vit_giant2 are not in the checkpoint.*'w'")  # fmt: skip
 
 
-def test_missing_hub_checkpoint_or_changed_format_say_what_to_do(setup, tmp_path):
+def test_missing_hub_checkpoint_or_changed_format_say_what_to_do(setup, tmp_path, capsys):
     root, hub, ckpt = setup
-    with pytest.raises(FileNotFoundError, match=r"--hub .*nohub: no hubconf.py.*YvanYin/Metric3D"):
-        main(_args(root, tmp_path / "nohub", ckpt))
-    with pytest.raises(FileNotFoundError, match=r"--checkpoint .*none.pth: missing"):
-        main(_args(root, hub, tmp_path / "none.pth"))
+    refused(capsys, _args(root, tmp_path / "nohub", ckpt),
+            r"--hub .*nohub: no hubconf.py.*YvanYin/Metric3D")  # fmt: skip
+    refused(capsys, _args(root, hub, tmp_path / "none.pth"), r"--checkpoint .*none.pth: missing")
     assert not (root / "bevlab" / "depth" / "m3d_test").exists()  # nothing written on failure
     assert main(_args(root, hub, ckpt)) == 0
-    with pytest.raises(SystemExit, match=r"this folder holds .*npy_float16.*asks for .*png_uint16"):
-        main(_args(root, hub, ckpt, "--format", "png_uint16"))
+    refused(capsys, _args(root, hub, ckpt, "--format", "png_uint16"),
+            r"this folder holds .*npy_float16.*asks for .*png_uint16")  # fmt: skip
+
+
+def test_missing_trainval_suggests_the_version_on_disk(setup, tmp_path, capsys):
+    root, hub, ckpt = setup
+    argv = ["depth", "--root", str(root), "--version", "v1.0-trainval"]
+    refused(capsys, [*argv, "--hub", str(hub), "--checkpoint", str(ckpt)],
+            r"missing .*v1.0-trainval.*this root holds v1.0-mini: set --version=v1.0-mini")  # fmt: skip
 
 
 def test_kitti360_frames_with_a_pose_get_depth_the_reader_finds(setup, tmp_path):

@@ -2,6 +2,7 @@
 nuScenes and KITTI-360 fixtures, and read back by the adapters."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from bevlab.geometry import BEVGrid
 from bevlab.world.schemes import CITYSCAPES_TRAIN_IDS
 from tests.fixtures.kitti360 import write_kitti360
 from tests.fixtures.nuscenes import write_nuscenes
+from tests.helpers import refused
 
 CLASSES = {"classes": ["road", "car", "sky"], "to_bev": {"road": ["drivable_area"], "car": ["car"]}}
 
@@ -50,17 +52,16 @@ def test_nuscenes_import_lists_missing_frames_then_resumes(nusc, capsys):
     assert ok[0, 10].all() and ok[0, 2].all() and not sem[0, :, 2].any()  # sky: a label of no class
 
 
-def test_bad_class_map_or_ids_are_named_before_or_while_copying(nusc, tmp_path):
+def test_bad_class_map_or_ids_are_named_before_or_while_copying(nusc, tmp_path, capsys):
     root, src, frames, args = nusc
     (tmp_path / "map.json").write_text(
         json.dumps({"classes": ["road"], "to_bev": {"road": ["lane"]}})
     )
-    with pytest.raises(ValueError, match=r"map.json: 'road' maps to 'lane', not a BEV class"):
-        main(args)
+    refused(capsys, args, r"^python -m bevlab.data.prepare pv: error: .*map.json: 'road' maps "
+            r"to 'lane', not a BEV class")  # fmt: skip
     assert not (root / "bevlab" / "pv" / "gsam").exists()
     (tmp_path / "map.json").write_text(json.dumps({"classes": ["road"], "to_bev": {}}))
-    with pytest.raises(ValueError, match=r"\.png: ids \[1, 2\] beyond the 1 classes"):
-        main(args)
+    refused(capsys, args, r"\.png: ids \[1, 2\] beyond the 1 classes")
 
 
 def test_kitti360_s4c_layout_imports_to_what_the_s4c_reader_reads(tmp_path):
@@ -83,3 +84,25 @@ def test_kitti360_s4c_layout_imports_to_what_the_s4c_reader_reads(tmp_path):
     )[1]
     assert torch.equal(direct["tgt_semantics"], generic["tgt_semantics"])
     assert torch.equal(direct["tgt_valid"], generic["tgt_valid"]) and direct["tgt_valid"].any()
+
+
+def test_kitti360_folder_of_both_cameras_imports_the_left_cameras_labels(tmp_path):
+    """S4C's folder holds image_00 and image_01; the right camera's labels (here all 255)
+    must not replace the left camera's, which sort first."""
+    root = write_kitti360(tmp_path / "kitti360")
+    s4c = root / "bevlab" / "pv" / "s4c"
+    for left in list(s4c.rglob("image_00/**/*.png")):
+        right = Path(str(left).replace("image_00", "image_01"))
+        right.parent.mkdir(parents=True, exist_ok=True)
+        Image.fromarray(np.full_like(np.asarray(Image.open(left)), 255)).save(right)
+    (tmp_path / "cs.json").write_text(
+        json.dumps({"classes": list(CITYSCAPES_TRAIN_IDS), "to_bev": {"road": ["road"]}})
+    )
+    args = ["pv", "--dataset", "kitti360", "--root", str(root), "--from", str(s4c)]
+    assert main([*args, "--classes", str(tmp_path / "cs.json"), "--name", "both"]) == 0
+    imported = sorted((root / "bevlab" / "pv" / "both").rglob("*.png"))
+    assert imported
+    for out in imported:
+        seq, frame = out.parts[-2], out.name
+        (left,) = s4c.glob(f"{seq}/image_00/*/{frame}")
+        assert out.read_bytes() == left.read_bytes(), out

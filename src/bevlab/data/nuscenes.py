@@ -69,6 +69,18 @@ def missing_dataset(root: Path, version: str, channel: str = "CAM_FRONT") -> lis
     return [str(p) for p in need if not p.exists()]
 
 
+def not_found(root: Path, version: str, missing: list[str], key: str) -> str:
+    """The message for an incomplete root: what is missing, and the versions that are on
+    disk when ``version`` is not (``key`` names the setting that picks it)."""
+    on_disk = sorted(
+        p.parent.name
+        for p in Path(root).glob("v1.0-*/sample_data.json")
+        if p.parent.name != version
+    )
+    hint = f"; this root holds {', '.join(on_disk)}: set {key}={on_disk[0]}" if on_disk else ""
+    return f"nuScenes not found at {root} (version {version}): missing {missing[:4]}{hint}"
+
+
 def read_table(root: Path, version: str, name: str) -> list[dict]:
     """The rows of ``<root>/<version>/<name>.json``."""
     path = Path(root) / version / f"{name}.json"
@@ -99,9 +111,9 @@ class NuScenesIndex:
         missing = missing_dataset(self.root, version, channel)
         if missing:
             raise FileNotFoundError(
-                f"nuScenes not found at {self.root} (version {version}): missing {missing[:4]}; "
-                f"download it from nuscenes.org and set dataset.root, or use "
-                f"dataset=synthetic_nuscenes"
+                not_found(self.root, version, missing, "dataset.version")
+                + "; download it from nuscenes.org and set dataset.root, or use "
+                "dataset=synthetic_nuscenes"
             )
         t = {n: read_table(self.root, version, n) for n in TABLES}
         sensors = {s["token"] for s in t["sensor"] if s["channel"] == channel}
@@ -186,9 +198,11 @@ class NuScenesSequences(ReferenceFrames):
         if self.load_bev:
             out = "" if self.labels_root == bevlab / "pon_labels" else f" --out {self.labels_root}"
             require_files(
-                f"PON BEV labels in {self.labels_root}",
+                f"PON BEV labels in {self.labels_root} (dataset.labels_root)",
                 [self.labels_root / f"{self.nusc.scenes[s][k].token}.png" for s, k in self.index],
-                prepare.format("nuscenes_labels") + out,
+                prepare.format("nuscenes_labels")
+                + out
+                + ", or set dataset.labels_root to the folder of labels made by PON's script",
             )
         if self.with_targets:
             for d, what, how in (

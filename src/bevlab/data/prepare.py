@@ -20,6 +20,10 @@ Commands:
 
 KITTI-360's BEV labels are SkyEye's KITTI-360-BEV and its PV pseudolabels S4C's, both read
 as downloaded.
+
+Bad input (a missing file or dataset, a folder of another format, a class map that does not
+fit) stops with one line on stderr naming the file and what was expected, and exit 2; what
+was written before it is kept, so the same command resumes once the input is fixed.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -37,7 +42,7 @@ from rich.progress import Progress
 from bevlab.data.depth_store import FORMATS, DepthStore
 from bevlab.data.encodings import read_rgb, write_png
 from bevlab.data.kitti360 import image_path, read_cam0_to_world, read_perspective
-from bevlab.data.nuscenes import PON_CLASSES, NuScenesIndex, missing_dataset
+from bevlab.data.nuscenes import PON_CLASSES, NuScenesIndex, missing_dataset, not_found
 from bevlab.data.pon_labels import LabelJob, label_jobs, make_labels, map_layers, map_path
 from bevlab.data.prepare_depth import load_metric3d, predict_depth
 from bevlab.data.prepare_pv import PVFrame, check_class_map, import_pv
@@ -59,7 +64,7 @@ def nuscenes_frames(root: Path, version: str) -> list[FrameImage]:
     """Every CAM_FRONT sample_data frame (keyframes and sweeps)."""
     missing = missing_dataset(root, version)
     if missing:
-        raise SystemExit(f"nuScenes not found at {root}: missing {missing[:4]}")
+        raise FileNotFoundError(not_found(root, version, missing, "--version"))
     frames = [f for fs in NuScenesIndex(root, version).scenes.values() for f in fs]
     return [FrameImage(f.token, root / f.filename, float(f.K[0, 0]), f.size) for f in frames]
 
@@ -69,7 +74,7 @@ def kitti360_frames(root: Path) -> list[FrameImage]:
     calib = root / "calibration" / "perspective.txt"
     drives = sorted((root / "data_poses").glob("*/cam0_to_world.txt"))
     if not calib.is_file() or not drives:
-        raise SystemExit(
+        raise FileNotFoundError(
             f"KITTI-360 not found at {root}: expected {calib} and data_poses/<drive>/cam0_to_world.txt"
         )
     K, size = read_perspective(calib)
@@ -94,7 +99,7 @@ def depth(a: argparse.Namespace) -> int:
         store = DepthStore(folder)
         stated = {k: store.meta.get(k) for k in {**wanted, **provenance}}
         if stated != {**wanted, **provenance}:
-            raise SystemExit(
+            raise ValueError(
                 f"{folder / 'meta.json'}: this folder holds {stated}; the command asks for "
                 f"{ {**wanted, **provenance} } (use another --name, or remove the folder)"
             )
@@ -110,7 +115,7 @@ def depth(a: argparse.Namespace) -> int:
         for f in todo:
             rgb = read_rgb(f.image)
             if (rgb.shape[1], rgb.shape[0]) != tuple(f.size):
-                raise SystemExit(
+                raise ValueError(
                     f"{f.image}: {rgb.shape[1]}x{rgb.shape[0]}, but the calibration is for {f.size}"
                 )
             store.write(f.key, predict_depth(net, rgb, f.fx))
@@ -133,7 +138,7 @@ def nuscenes_labels(a: argparse.Namespace) -> int:
     root = Path(a.root)
     missing = missing_dataset(root, a.version)
     if missing:
-        raise SystemExit(f"nuScenes not found at {root}: missing {missing[:4]}")
+        raise FileNotFoundError(not_found(root, a.version, missing, "--version"))
     out = Path(a.out) if a.out else root / "bevlab" / "pon_labels"
     jobs = label_jobs(root, a.version)
     for loc in sorted({j.location for j in jobs}):
@@ -225,7 +230,11 @@ def main(argv=None) -> int:
     )
     v.add_argument("--name", default="pseudo", help="the PV source name (dataset.pv_source)")
     a = p.parse_args(argv)
-    return {"depth": depth, "nuscenes_labels": nuscenes_labels, "pv": pv}[a.command](a)
+    try:
+        return {"depth": depth, "nuscenes_labels": nuscenes_labels, "pv": pv}[a.command](a)
+    except (OSError, ValueError, KeyError) as e:  # bad input: one line, like argparse's errors
+        print(f"{p.prog} {a.command}: error: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

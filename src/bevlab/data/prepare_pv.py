@@ -5,7 +5,9 @@ Input: a folder of single-channel uint8 PNGs (class ids, 255 ignore), found recu
 and matched to frames by name: nuScenes by the image's file name (``<image stem>.png``,
 e.g. ``n015-...__CAM_FRONT__1532402927612460.png``), KITTI-360 by drive and frame (a
 ``2013_05_28_drive_*_sync`` folder above ``{frame:010d}.png``, as S4C's and most
-segmenters' outputs are laid out). A class map (``classes.json`` format of
+segmenters' outputs are laid out; of a folder that holds both cameras, ``image_00/`` and
+``image_01/``, only the left camera's ``image_00`` labels are read, the camera bevlab
+trains on). Two inputs for one frame are an error naming both. A class map (``classes.json`` format of
 ``bevlab.data.pv_labels``) names the ids and their BEV classes; it is checked against the
 dataset's BEV classes before anything is copied.
 
@@ -29,6 +31,8 @@ from bevlab.data.encodings import atomic_write_bytes, read_png
 from bevlab.data.pv_labels import multiclass_lut, multilabel_lut, read_class_map
 
 DRIVE = re.compile(r"\d{4}_\d{2}_\d{2}_drive_\d{4}_sync")
+CAMERA = re.compile(r"image_\d{2}")
+KITTI360_CAMERA = "image_00"  # the left perspective camera, the one bevlab reads
 
 
 @dataclass
@@ -38,15 +42,21 @@ class PVFrame:
 
 
 def index_inputs(folder: Path, dataset: str) -> dict[str, Path]:
-    """The input PNGs by the name frames are matched with."""
-    out = {}
+    """The input PNGs by the name frames are matched with (KITTI-360: ``image_00`` only)."""
+    out: dict[str, Path] = {}
     for p in sorted(Path(folder).rglob("*.png")):
+        rel = p.relative_to(folder).parts[:-1]
         if dataset == "nuscenes":
-            out[p.stem] = p
+            key = p.stem
         else:
-            drive = next((part for part in reversed(p.parts[:-1]) if DRIVE.fullmatch(part)), None)
-            if drive is not None and p.stem.isdigit():
-                out[f"{drive}/{int(p.stem):010d}"] = p
+            drive = next((part for part in reversed(rel) if DRIVE.fullmatch(part)), None)
+            camera = next((part for part in rel if CAMERA.fullmatch(part)), KITTI360_CAMERA)
+            if drive is None or not p.stem.isdigit() or camera != KITTI360_CAMERA:
+                continue
+            key = f"{drive}/{int(p.stem):010d}"
+        if key in out:
+            raise ValueError(f"{folder}: two labels for frame {key}: {out[key]} and {p}")
+        out[key] = p
     return out
 
 
