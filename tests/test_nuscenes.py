@@ -33,8 +33,8 @@ def test_index_orders_the_chain_and_composes_poses(nusc_root):
     assert [f.key for f in frames[:4]] == [True, False, False, True]
     T = frames[1].T_world_cam
     # camera 1.7 m ahead and 1.5 m above the ego, ego at x = 1; the optical axis is global +x
-    assert torch.allclose(T[:3, 3], torch.tensor([2.7, 0.0, 1.5]), atol=1e-5)
-    assert torch.allclose(T[:3, 2], torch.tensor([1.0, 0.0, 0.0]), atol=1e-5)
+    assert torch.allclose(T[:3, 3], torch.tensor([2.7, 0.0, 1.5], dtype=T.dtype), atol=1e-5)
+    assert torch.allclose(T[:3, 2], torch.tensor([1.0, 0.0, 0.0], dtype=T.dtype), atol=1e-5)
 
 
 def _ds(root, split="train", **kw):
@@ -81,6 +81,28 @@ def test_target_offsets_count_keyframes_by_default(nusc_root):
     assert torch.allclose(s["tgt_dt"], torch.tensor([-dt, 0.0, dt, dt]), atol=1e-4)
     with pytest.raises(ValueError, match="dataset.target_frames: expected one of"):
         _ds(nusc_root, targets=targets, target_frames="sweeps")
+
+
+def test_relative_poses_are_exact_kilometres_from_the_map_origin(nusc_root, tmp_path):
+    """nuScenes' global frame puts egos up to ~3 km from the origin; relative poses are
+    composed in float64 (float32 keeps ~0.25 mm there, before any product)."""
+    import json
+    import shutil
+
+    far = tmp_path / "far"
+    shutil.copytree(nusc_root, far, ignore=shutil.ignore_patterns("bevlab"))
+    table = far / "v1.0-mini" / "ego_pose.json"
+    poses = json.loads(table.read_text())
+    for p in poses:
+        p["translation"] = [p["translation"][0] + 2987.123457, p["translation"][1] - 1234.5, 0.0]
+    table.write_text(json.dumps(poses))
+    (far / "bevlab").symlink_to(nusc_root / "bevlab")
+    frames = NuScenesIndex(far, "v1.0-mini").scenes["scene-0061"]
+    assert frames[0].T_world_cam.dtype == torch.float64
+    targets = TargetConfig(offsets=(-1, 0, 1, 2))
+    near, shifted = (_ds(r, size=(80, 40), targets=targets)[1] for r in (nusc_root, far))
+    assert shifted["T_ref_tgt"].dtype == torch.float32
+    assert (shifted["T_ref_tgt"] - near["T_ref_tgt"]).abs().max() < 1e-6
 
 
 def test_label_fraction_counts_40_keyframes_a_scene(nusc_root):

@@ -19,7 +19,8 @@ so the BEV frame here is the camera frame with its axes renamed (BEV x = camera 
 BEV y = -camera x, BEV z = -camera y; origin at the camera): ``T_bev_cam`` is that fixed
 permutation, and the grid's z band is relative to the camera (PON's y in [-2, 4] is BEV z
 in [-4, 2]). ``T_world_cam = T_global_ego (ego_pose) @ T_ego_cam (calibrated_sensor)``,
-quaternions (w, x, y, z). A sequence is one scene's CAM_FRONT sample_data in time order
+quaternions (w, x, y, z), composed in float64 (global coordinates are kilometres) and made
+relative to the reference frame before float32. A sequence is one scene's CAM_FRONT sample_data in time order
 (keyframes and sweeps); reference frames are the keyframes. Target offsets count
 keyframes (``target_frames="keyframes"``, 2 Hz: t+6 is 3 s ahead, the rate the thesis'
 depth was computed at) or every sample_data frame (``"all"``, ~12 Hz: t+6 is 0.5 s
@@ -95,7 +96,7 @@ class Frame:
     token: str
     filename: str
     key: bool
-    T_world_cam: torch.Tensor  # (4, 4)
+    T_world_cam: torch.Tensor  # (4, 4) float64
     K: torch.Tensor  # (3, 3) at the native image size
     size: tuple[int, int]  # native (W, H)
     time: float = 0.0  # seconds (sample_data timestamp)
@@ -133,8 +134,13 @@ class NuScenesIndex:
     @staticmethod
     def _frame(sd: dict, calib: dict, ego: dict) -> Frame:
         c, e = calib[sd["calibrated_sensor_token"]], ego[sd["ego_pose_token"]]
-        T_ego_cam = from_quaternion(torch.tensor(c["rotation"]), torch.tensor(c["translation"]))
-        T_world_ego = from_quaternion(torch.tensor(e["rotation"]), torch.tensor(e["translation"]))
+        f64 = {"dtype": torch.float64}  # global coordinates are km: float32 keeps ~0.25 mm
+        T_ego_cam = from_quaternion(
+            torch.tensor(c["rotation"], **f64), torch.tensor(c["translation"], **f64)
+        )
+        T_world_ego = from_quaternion(
+            torch.tensor(e["rotation"], **f64), torch.tensor(e["translation"], **f64)
+        )
         return Frame(
             sd["token"],
             sd["filename"],
@@ -263,7 +269,8 @@ class NuScenesSequences(ReferenceFrames):
         f = frames[t]
         W, H = self.size
         K = scale_intrinsics(f.K, W / f.size[0], H / f.size[1])
-        T_world = torch.stack([g.T_world_cam for g in frames])
+        T_world = torch.stack([g.T_world_cam for g in frames])  # float64
+        T_world = (torch.linalg.inv(T_world[t]) @ T_world).float()  # relative to frame t
         out = {
             "image": self._image(f),
             "K": K,
