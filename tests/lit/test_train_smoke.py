@@ -52,7 +52,7 @@ def test_train_smoke_writes_metrics_and_resumes(shared):
     assert m["step"] == 4 and 0.0 <= m["val/mIoU"] <= 1.0
     saved = json.loads((run / "metrics.json").read_text())
     assert saved["val/mIoU"] == m["val/mIoU"] and "baseline/IPM/mIoU" in saved
-    assert (run / "checkpoints" / "last.ckpt").is_file()
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["last.ckpt"]
     # counts.json: per-sequence TP / FP / FN whose sums give the metrics' IoU
     counts = json.loads((run / "counts.json").read_text())
     assert set(counts) == {"val", "baseline/IPM", "baseline/depth_unprojection"}
@@ -67,6 +67,7 @@ def test_train_smoke_writes_metrics_and_resumes(shared):
     assert ck["global_step"] == 4
     m2 = train(cfg2, run)
     assert m2["step"] == 6
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["last.ckpt"]  # no -v1
 
 
 @pytest.mark.parametrize(
