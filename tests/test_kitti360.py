@@ -103,6 +103,22 @@ def test_sample_image_K_poses_depth_and_pv(kitti_root):
     assert torch.allclose(s["T_bev_cam"][2, 3], torch.tensor(1.55))
 
 
+def test_voxel_band_follows_the_ground_of_the_pitched_camera(kitti_root):
+    """cam0 looks 5.6416 degrees down (SkyEye's fv_extrinsics): the ground 5..52 m ahead
+    must land at BEV z = 0 and x = its level distance, inside grid.z = [-1, 3] at every
+    range (a camera-aligned band lay under the ground beyond about 30 m)."""
+    import math
+
+    T = _ds(kitti_root, size=(W, H))[0]["T_bev_cam"].double()
+    pitch, height = math.radians(5.6416), 1.55
+    d = torch.linspace(5.0, 52.4, 20, dtype=torch.float64)
+    y_cam = height * math.cos(pitch) - d * math.sin(pitch)  # the ground, camera frame
+    z_cam = height * math.sin(pitch) + d * math.cos(pitch)
+    ground = torch.stack([torch.zeros_like(d), y_cam, z_cam, torch.ones_like(d)])
+    bev = T @ ground
+    assert bev[2].abs().max() < 1e-5 and (bev[0] - d).abs().max() < 1e-5
+
+
 def test_pv_ground_truth_reads_kitti360_semantics(kitti_root):
     targets = TargetConfig(offsets=(0,), pv_source="gt")
     s = _ds(kitti_root, targets=targets, pv_to_bev={"road": "road"}, size=(W, H))[0]

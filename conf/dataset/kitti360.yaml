@@ -1,6 +1,6 @@
 # The real KITTI-360 in its native layout with SkyEye's KITTI-360-BEV labels
 # (bevlab.data.kitti360): front camera (rectified cam0), SkyEye's 8 classes and its
-# 704 x 768 grid of 25/336 m cells in the camera frame (x 0..52.4 m forward, y 28.6 m left
+# 704 x 768 grid of 25/336 m cells on the ground below the camera (x 0..52.4 m forward, y 28.6 m left
 # .. 28.6 m right), SkyEye's train/val splits and label-fraction files.
 defaults:
   - synthetic_kitti360
@@ -11,6 +11,8 @@ root: ${paths.data_dir}/kitti360
 labels_root: null                # SkyEye's KITTI-360-BEV; null: <root>/KITTI-360-BEV
 image_size: [1408, 384]          # (W, H) the thesis' input size (SkyEye's front_resize)
 camera_height: 1.55              # m above the ground (SkyEye's extrinsics)
+camera_pitch: 5.6416             # degrees cam0 looks down (SkyEye's fv_extrinsics): the BEV
+                                 # frame and grid.z are level with the ground, not the camera
 label_resolution: 0.07440476190476191  # m per mask pixel (25 m / 336 px)
 unproj_coarse: 4                 # the thesis: a 1/4-resolution BEV, upsampled (nearest)
 fraction_rule: skyeye            # labelled fraction: SkyEye's split/percentages/train_<p>.txt

@@ -90,6 +90,7 @@ def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> BEVD
             class_names=list(d.class_names),
             size=tuple(d.image_size),
             camera_height=d.camera_height,
+            camera_pitch=d.camera_pitch,
             label_resolution=d.label_resolution,
             depth_source=d.depth_source,
             pv_root=d.pv_root,

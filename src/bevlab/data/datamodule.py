@@ -11,7 +11,7 @@ import torch
 from lightning.pytorch.utilities import rank_zero_warn
 from torch.utils.data import DataLoader
 
-from bevlab.data.kitti360 import Kitti360Index, Kitti360Sequences, labelled_ids
+from bevlab.data.kitti360 import SKYEYE_PITCH, Kitti360Index, Kitti360Sequences, labelled_ids
 from bevlab.data.nuscenes import SEMI_BEVSEG_KEYFRAMES, NuScenesIndex, NuScenesSequences
 from bevlab.data.sampler import EpochShuffleSampler
 from bevlab.data.synthetic import (
@@ -293,6 +293,7 @@ class Kitti360DataModule(BEVDataModule):
         class_names: list[str],
         size: tuple[int, int] = (1408, 384),
         camera_height: float = 1.55,
+        camera_pitch: float = SKYEYE_PITCH,
         label_resolution: float = 25.0 / 336.0,
         depth_source: str = "metric3d_giant2",
         pv_root: str | None = None,
@@ -309,6 +310,7 @@ class Kitti360DataModule(BEVDataModule):
             class_names=list(class_names),
             size=tuple(size),
             camera_height=camera_height,
+            camera_pitch=camera_pitch,
             label_resolution=label_resolution,
             depth_source=depth_source,
             pv_root=Path(pv_root) if pv_root else None,

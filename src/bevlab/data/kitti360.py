@@ -16,10 +16,14 @@ Layout (formats.md, "KITTI-360"), ``<seq>`` = ``2013_05_28_drive_{nnnn}_sync``:
                                                   ``ablation.targets.pv_source=gt``
     <root>/bevlab/depth/<source>/<seq>/{frame:010d}.png|.npy  z-depth, stated by meta.json
 
-Frames and conventions: SkyEye's BEV lives in the camera frame (x right, z forward); the
-BEV frame here is that frame with its axes renamed and its origin on the ground below the
-camera (BEV x = camera z, BEV y = -camera x, BEV z = camera_height - camera y), so
-``T_bev_cam`` is a fixed permutation plus the camera height (SkyEye: 1.55 m). A mask is
+Frames and conventions: the BEV frame is the level ground below the camera (x forward,
+y left, z up, origin on the ground under the camera): the camera frame (x right, y down,
+z forward) pitched up by ``camera_pitch`` (degrees the camera looks down; SkyEye's
+``fv_extrinsics``: 5.6416) with its axes renamed and shifted by ``camera_height`` (SkyEye:
+1.55 m), so that the voxel band ``grid.z`` follows the ground at every range (in the
+camera's own frame a 4 m band at 1.55 m lies under the ground beyond about 30 m). SkyEye's
+own voxel grid is camera-aligned and 20 m tall (y in [-17, 3] m), which hides the tilt;
+its BEV-to-image warper puts the BEV plane at the 5.6416 degrees to the camera used here. A mask is
 stored sideways: rows run laterally (row 0 the leftmost, the rows centred on the camera),
 columns forward (column 0 at the camera); each cell is ``label_resolution`` m (SkyEye's
 orthographic label camera: 25 m / 336 px). Reading transposes it to bevlab's grid (row 0
@@ -46,7 +50,7 @@ from bevlab.data.depth_store import DepthStore
 from bevlab.data.encodings import read_png, read_rgb
 from bevlab.data.pv_labels import IGNORE, multiclass_lut, read_class_map
 from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
-from bevlab.geometry import BEVGrid, scale_intrinsics
+from bevlab.geometry import BEVGrid, CameraMount, scale_intrinsics
 from bevlab.world.schemes import CITYSCAPES_TRAIN_IDS, SKYEYE_CLASSES
 
 # KITTI-360's label ids (kitti360Scripts' labels.py, 'id' column), names as Cityscapes'
@@ -62,6 +66,7 @@ KITTI360_LABEL_IDS = (
 SKYEYE_EXTRA_TO_BEV = {"garage": "building", "gate": "building"}  # beyond Cityscapes' names
 FPS = 10.0
 SKYEYE_RESOLUTION = 25.0 / 336.0  # m per mask pixel (SkyEye's bev_params: cam_z 25, f 336)
+SKYEYE_PITCH = 5.6416  # degrees cam0 looks down from the ground plane (SkyEye's fv_extrinsics)
 PV_FORMATS = ("s4c", "generic")
 
 
@@ -174,14 +179,6 @@ def labelled_ids(labels_root: Path, fraction: float) -> set[str]:
     return {line.strip() for line in path.read_text().splitlines() if line.strip()}
 
 
-def camera_to_bev(height: float) -> torch.Tensor:
-    """T_bev_cam (4, 4): camera (x right, y down, z forward) -> BEV (x forward, y left, z up),
-    origin on the ground ``height`` m below the camera."""
-    return torch.tensor(
-        [[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, height], [0, 0, 0, 1.0]]
-    )
-
-
 @dataclass
 class Kitti360Sequences(ReferenceFrames):
     """Samples of one SkyEye split (batch keys as ``SyntheticSequences``; multiclass BEV
@@ -197,6 +194,7 @@ class Kitti360Sequences(ReferenceFrames):
     load_bev: bool = True
     with_targets: bool = True
     camera_height: float = 1.55
+    camera_pitch: float = SKYEYE_PITCH
     label_resolution: float = SKYEYE_RESOLUTION
     depth_source: str = "metric3d_giant2"
     pv_root: Path | None = None  # default <root>/bevlab/pv/<pv_source>
@@ -232,7 +230,8 @@ class Kitti360Sequences(ReferenceFrames):
                 f"KITTI-360 at {root}: no sample of split '{self.split}' has a pose"
             )
         self._id_lut = self._skyeye_lut()
-        self._bev_T = camera_to_bev(self.camera_height)
+        # pitch > 0 is nose up in CameraMount; camera_pitch counts degrees down
+        self._bev_T = CameraMount(height=self.camera_height, pitch=-self.camera_pitch).T_bev_cam()
         if self.load_bev:
             require_files(
                 f"SkyEye's BEV labels in {self.kitti.labels_root / 'bev_msk' / 'bev_ortho'}",
