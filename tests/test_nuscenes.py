@@ -174,6 +174,20 @@ def test_partial_dataset_stops_with_what_is_missing_and_the_command(nusc_root, t
         _ds(root, load_bev=False)
 
 
+def test_grid_other_than_pons_label_grid_is_refused(nusc_root):
+    """The recipe's grid is PON's label grid (cell centres on PON's cell points); a grid
+    half a cell off (cells starting at 1 m and 25 m) is named, not trained on."""
+    from omegaconf import OmegaConf
+
+    from bevlab.data.nuscenes import PON_GRID
+    from bevlab.geometry import BEVGrid
+
+    cfg = OmegaConf.load(ROOT / "conf" / "dataset" / "nuscenes.yaml").grid
+    assert BEVGrid(cfg.x, cfg.y, cfg.resolution, cfg.z) == PON_GRID
+    with pytest.raises(ValueError, match=r"dataset.grid: PON's labels are x \[0.875, 49.875\]"):
+        NuScenesDataModule(str(nusc_root), "v1.0-mini", grid=BEVGrid((1, 50), (25, -25), 0.25))
+
+
 def test_datamodule_splits(nusc_root):
     dm = NuScenesDataModule(
         str(nusc_root),

@@ -17,8 +17,8 @@ pv_source: pseudo                # <root>/bevlab/pv/<source>/
 unproj_coarse: 1                 # the thesis' depth unprojection: PON's 0.25 m cells
 target_frames: keyframes         # what target offsets count: keyframes (2 Hz, the thesis'
                                  # rate: its depth covers the keyframes) | all (~12 Hz)
-grid:                            # PON: x forward 1..50 m, y 25 m left .. 25 m right
-  x: [1.0, 50.0]
-  y: [25.0, -25.0]
+grid:                            # PON's labels: x forward 1..50 m, y 25 m left .. 25 m
+  x: [0.875, 49.875]             # right, 0.25 m cells centred on PON's cell points (its
+  y: [25.125, -24.875]           # labels rasterise camera x = -25 + 0.25 c, z = 1 + 0.25 r)
   resolution: 0.25
   z: [-4.0, 2.0]                 # relative to the camera (PON's y in [-2, 4])

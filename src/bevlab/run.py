@@ -77,6 +77,7 @@ def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> BEVD
             depth_source=d.depth_source,
             pv_source=d.pv_source,
             target_frames=d.target_frames,
+            grid=bev_grid(cfg),
             **common,
         )
     if cfg.dataset.kind == "kitti360":

@@ -12,7 +12,12 @@ from lightning.pytorch.utilities import rank_zero_warn
 from torch.utils.data import DataLoader
 
 from bevlab.data.kitti360 import SKYEYE_PITCH, Kitti360Index, Kitti360Sequences, labelled_ids
-from bevlab.data.nuscenes import SEMI_BEVSEG_KEYFRAMES, NuScenesIndex, NuScenesSequences
+from bevlab.data.nuscenes import (
+    PON_GRID,
+    SEMI_BEVSEG_KEYFRAMES,
+    NuScenesIndex,
+    NuScenesSequences,
+)
 from bevlab.data.sampler import EpochShuffleSampler
 from bevlab.data.synthetic import (
     SyntheticSequences,
@@ -21,6 +26,7 @@ from bevlab.data.synthetic import (
     label_fraction,
 )
 from bevlab.data.vssim import VSSimSequences
+from bevlab.geometry import BEVGrid
 from bevlab.world.generate import cache_root, generate
 from bevlab.world.spec import DatasetSpec
 
@@ -244,9 +250,21 @@ class NuScenesDataModule(BEVDataModule):
         depth_source: str = "metric3d_giant2",
         pv_source: str = "pseudo",
         target_frames: str = "keyframes",
+        grid: BEVGrid | None = None,
         **kwargs,
     ):
         super().__init__(**kwargs)
+        if grid is not None and (grid.x, grid.y, grid.resolution) != (
+            PON_GRID.x,
+            PON_GRID.y,
+            PON_GRID.resolution,
+        ):
+            raise ValueError(
+                f"dataset.grid: PON's labels are x {list(PON_GRID.x)}, y {list(PON_GRID.y)} at "
+                f"{PON_GRID.resolution} m (cell centres on PON's cell points, "
+                f"bevlab.data.pon_labels); got x {list(grid.x)}, y {list(grid.y)} at "
+                f"{grid.resolution} m"
+            )
         self.target_frames = target_frames
         self.root, self.version = Path(root), version
         self.labels_root = Path(labels_root) if labels_root else self.root / "bevlab" / "pon_labels"

@@ -43,7 +43,7 @@ from bevlab.data.depth_store import DepthStore
 from bevlab.data.encodings import decode_multilabel, read_png, read_rgb
 from bevlab.data.pv_labels import multilabel_lut, read_class_map
 from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
-from bevlab.geometry import from_quaternion, scale_intrinsics
+from bevlab.geometry import BEVGrid, from_quaternion, scale_intrinsics
 
 TABLES = ("scene", "sample", "sample_data", "calibrated_sensor", "ego_pose", "sensor")
 PON_CLASSES = (
@@ -55,6 +55,19 @@ SEMI_BEVSEG_KEYFRAMES = 40  # label fractions count keyframes of a 40-keyframe s
 # camera (x right, y down, z forward) -> PON BEV (x forward, y left, z up)
 T_BEV_CAM = torch.tensor(
     [[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
+
+
+PON_EXTENTS = (-25.0, 1.0, 25.0, 50.0)  # PON's map_extents: camera x1, z1, x2, z2 (m)
+PON_RESOLUTION = 0.25  # m per cell (PON's map_resolution)
+# PON's mask cell (r, c) is the point camera x = x1 + c res, z = z1 + r res (its labels are
+# rasterised on those points, bevlab.data.pon_labels): the grid's cell centres sit there,
+# half a cell from a grid whose cells start at 1 m and at 25 m
+PON_GRID = BEVGrid(
+    x=(PON_EXTENTS[1] - PON_RESOLUTION / 2, PON_EXTENTS[3] - PON_RESOLUTION / 2),
+    y=(-PON_EXTENTS[0] + PON_RESOLUTION / 2, -PON_EXTENTS[2] + PON_RESOLUTION / 2),
+    resolution=PON_RESOLUTION,
+    z=(-4.0, 2.0),
 )
 
 

@@ -10,9 +10,11 @@ Commands:
 
     nuscenes_labels
             PON's BEV labels of every CAM_FRONT keyframe of a nuScenes root from the map
-            expansion, the boxes and the LiDAR (``bevlab.data.pon_labels``), into
-            ``<root>/bevlab/pon_labels/`` (``--out``); ``--workers`` processes, a progress
-            bar, resumable (labels already written are skipped).
+            expansion, the boxes and the LiDAR (``bevlab.data.pon_labels``: bit for bit
+            PON's script, ``--fill convex``, or with its unmerged fillPoly fix, ``--fill
+            poly``), into ``<root>/bevlab/pon_labels/`` (``--out``, whose ``meta.json``
+            states the fill); ``--workers`` processes, a progress bar, resumable (labels
+            already written are skipped).
 
     pv      Import a folder of PV (pseudo)label PNGs with a class map into
             ``<root>/bevlab/pv/<name>/`` (``bevlab.data.prepare_pv``), checked frame by
@@ -40,10 +42,9 @@ from pathlib import Path
 from rich.progress import Progress
 
 from bevlab.data.depth_store import FORMATS, DepthStore
-from bevlab.data.encodings import read_rgb, write_png
+from bevlab.data.encodings import atomic_write_bytes, read_rgb, write_png
 from bevlab.data.kitti360 import image_path, read_cam0_to_world, read_perspective
 from bevlab.data.nuscenes import PON_CLASSES, NuScenesIndex, missing_dataset, not_found
-from bevlab.data.pon_labels import LabelJob, label_jobs, make_labels, map_layers, map_path
 from bevlab.data.prepare_depth import load_metric3d, predict_depth
 from bevlab.data.prepare_pv import PVFrame, check_class_map, import_pv
 from bevlab.lifetime import die_with_parent
@@ -127,29 +128,52 @@ def depth(a: argparse.Namespace) -> int:
 _LAYERS: dict = {}  # location -> map layers, per worker process
 
 
-def _label_one(root: Path, out: Path, job: LabelJob) -> str:
+def _pon_labels():
+    """``bevlab.data.pon_labels``, whose shapely and OpenCV only label generation needs."""
+    try:
+        from bevlab.data import pon_labels
+    except ImportError as e:
+        raise ValueError(
+            f"nuscenes_labels needs shapely and OpenCV ({e}): pip install 'bevlab[nuscenes-labels]'"
+        ) from None
+    return pon_labels
+
+
+def _label_one(root: Path, out: Path, job, fill: str) -> str:
+    pon = _pon_labels()
     if job.location not in _LAYERS:
-        _LAYERS[job.location] = map_layers(root, job.location)
-    write_png(out / f"{job.token}.png", make_labels(job, _LAYERS[job.location]))
+        _LAYERS[job.location] = pon.map_layers(root, job.location)
+    write_png(out / f"{job.token}.png", pon.make_labels(job, _LAYERS[job.location], fill))
     return job.token
 
 
 def nuscenes_labels(a: argparse.Namespace) -> int:
+    pon = _pon_labels()
     root = Path(a.root)
     missing = missing_dataset(root, a.version)
     if missing:
         raise FileNotFoundError(not_found(root, a.version, missing, "--version"))
     out = Path(a.out) if a.out else root / "bevlab" / "pon_labels"
-    jobs = label_jobs(root, a.version)
+    meta = {"made_by": "bevlab.data.pon_labels (PON's make_nuscenes_labels)", "fill": a.fill}
+    if (out / "meta.json").is_file():  # resuming: the folder must hold labels made alike
+        held = json.loads((out / "meta.json").read_text())
+        if held.get("fill") != a.fill:
+            raise ValueError(
+                f"{out / 'meta.json'}: this folder holds labels made with --fill "
+                f"{held.get('fill')}; the command asks for --fill {a.fill} (use another --out)"
+            )
+    jobs = pon.label_jobs(root, a.version)
     for loc in sorted({j.location for j in jobs}):
-        map_path(root, loc)  # every map is there before any work
+        pon.map_path(root, loc)  # every map is there before any work
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(out / "meta.json", json.dumps(meta, indent=1).encode())
     todo = [j for j in jobs if not (out / f"{j.token}.png").is_file()]
     print(f"{len(jobs)} CAM_FRONT keyframes, {len(jobs) - len(todo)} already in {out}")
     with Progress() as bar:
         task = bar.add_task("labels", total=len(todo))
         if a.workers <= 1:
             for j in todo:
-                _label_one(root, out, j)
+                _label_one(root, out, j, a.fill)
                 bar.advance(task)
         else:
             # spawn, not fork: a fork of a process whose torch thread pools run can deadlock
@@ -159,7 +183,9 @@ def nuscenes_labels(a: argparse.Namespace) -> int:
                 initializer=die_with_parent,
                 initargs=(os.getpid(),),
             ) as pool:
-                for f in as_completed([pool.submit(_label_one, root, out, j) for j in todo]):
+                for f in as_completed(
+                    [pool.submit(_label_one, root, out, j, a.fill) for j in todo]
+                ):
                     f.result()
                     bar.advance(task)
     print(json.dumps({"written": len(todo), "folder": str(out)}))
@@ -220,6 +246,14 @@ def main(argv=None) -> int:
     n.add_argument("--version", default="v1.0-trainval")
     n.add_argument("--out", default=None, help="default <root>/bevlab/pon_labels")
     n.add_argument("--workers", type=int, default=2, help="processes")
+    n.add_argument(
+        "--fill",
+        default="convex",
+        choices=("convex", "poly"),
+        help="how footprints are filled: convex = cv2.fillConvexPoly, what PON's released "
+        "script does (published numbers); poly = cv2.fillPoly, PON's unmerged fix, right for "
+        "non-convex drivable areas",
+    )
     v = sub.add_parser("pv", help="import PV (pseudo)label PNGs with a class map")
     v.add_argument("--dataset", default="nuscenes", choices=("nuscenes", "kitti360"))
     v.add_argument("--root", required=True, help="dataset root")
