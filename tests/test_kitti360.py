@@ -159,21 +159,6 @@ def test_label_fraction_reads_skyeye_files(kitti_root):
         dm.setup("fit")
 
 
-def test_labelled_subset_smaller_than_a_batch_still_trains(kitti_root):
-    """kitti360_1pct at small sizes: fewer labelled frames than data.batch_size; the
-    training loader must give them as one batch (drop_last gave none: 0 steps)."""
-    dm = Kitti360DataModule(
-        str(kitti_root), None, FULL, list(SKYEYE_CLASSES), size=(44, 16), pv_to_bev=TO_BEV,
-        fraction_rule="skyeye", mode="supervised", label_fraction=0.10,
-        batch_size=LABELLED[10] + 1, num_workers=0,
-    )  # fmt: skip
-    with pytest.warns(UserWarning, match=rf"has {LABELLED[10]} sample\(s\), fewer than "
-                      rf"data.batch_size={LABELLED[10] + 1}; every step trains on all"):  # fmt: skip
-        dm.setup("fit")
-    batches = list(dm.train_dataloader())
-    assert len(batches) == 1 and batches[0]["bev_target"].shape[0] == LABELLED[10]
-
-
 def test_missing_parts_are_named(kitti_root, tmp_path):
     with pytest.raises(
         FileNotFoundError,

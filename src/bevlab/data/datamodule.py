@@ -8,7 +8,6 @@ from pathlib import Path
 
 import lightning as L
 import torch
-from lightning.pytorch.utilities import rank_zero_warn
 from torch.utils.data import DataLoader
 
 from bevlab.data.kitti360 import SKYEYE_PITCH, Kitti360Index, Kitti360Sequences, labelled_ids
@@ -123,19 +122,6 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
             self.train_set = self.make_split("train", self.targets, train=True)
             if not self.label_free:
                 self.train_set = self.train_set.select(self.labelled(self.train_set))
-            n = len(self.train_set)
-            if n == 0:
-                raise ValueError(
-                    f"mode={self.mode}: the training set is empty (ablation.label_fraction="
-                    f"{self.fraction}, data.fraction_rule={self.fraction_rule}); raise the "
-                    f"fraction or use a split with labelled frames"
-                )
-            if n < self.batch_size:  # drop_last would leave no step at all
-                rank_zero_warn(
-                    f"mode={self.mode}: the training set has {n} sample(s), fewer than "
-                    f"data.batch_size={self.batch_size}; every step trains on all {n} "
-                    f"(one batch an epoch)"
-                )
         self.val_set = self._eval_set("val")
         self.test_set = self._eval_set("test") if self.has_split("test") else self.val_set
         self.curve_set = spread_subset(self.val_set, self.curve_samples)
@@ -148,8 +134,7 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
     def _loader(self, ds, shuffle: bool) -> DataLoader:
         """Training (``shuffle``) or evaluation loader; an evaluation loader draws its
         workers' seed from its own generator, so validating during fit leaves the
-        training's random stream as it is. Training drops an epoch's last partial batch,
-        unless the set is smaller than one batch: then that batch is all of it."""
+        training's random stream as it is."""
         return DataLoader(
             ds,
             batch_size=self.batch_size,
@@ -157,7 +142,7 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
             num_workers=self.num_workers,
             collate_fn=collate,
             persistent_workers=self.num_workers > 0,
-            drop_last=shuffle and len(ds) >= self.batch_size,
+            drop_last=shuffle,
             generator=None if shuffle else torch.Generator().manual_seed(self.seed),
         )
 
