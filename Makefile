@@ -11,7 +11,7 @@ SWEEP ?= sequence_length
 export WANDB_MODE ?= offline
 export PYTHONHASHSEED := 0
 
-.PHONY: install train test test-all bench reproduce-tables audit calibrate sweep lint format preview clean
+.PHONY: install train test test-all test-gpu bench reproduce-tables audit calibrate sweep lint format preview clean
 
 install: $(STAMP)
 
@@ -26,10 +26,15 @@ train: $(STAMP)
 	$(PY) src/train.py $(ARGS)
 
 test: $(STAMP)
-	$(PY) -m pytest -m "not slow" -q $(ARGS)
+	$(PY) -m pytest -m "not slow and not gpu" -q $(ARGS)
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q $(ARGS)
+
+# the device tests (tests/gpu); they need CUDA, so here no CUDA is an error, not a skip
+test-gpu: $(STAMP)
+	@$(PY) -c "import sys, torch; sys.exit(0 if torch.cuda.is_available() else 'make test-gpu: no CUDA device on this machine')"
+	$(PY) -m pytest -m gpu -q $(ARGS)
 
 bench: $(STAMP)
 	$(PY) -m bevlab.bench --device $(DEVICE) $(ARGS)

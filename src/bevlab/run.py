@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import resource
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -25,7 +26,6 @@ from bevlab.data.datamodule import (
     NuScenesDataModule,
     SyntheticDataModule,
     VSSimDataModule,
-    report_skipped,
 )
 from bevlab.data.encodings import atomic_write_bytes
 from bevlab.data.synthetic import TargetConfig, check_label_fraction
@@ -35,10 +35,11 @@ from bevlab.lit.callbacks import StepTimer, Visualiser
 from bevlab.lit.checkpointing import AtomicCheckpointIO, LastCheckpoint, SaveOnInterrupt
 from bevlab.lit.curve import LearningCurve
 from bevlab.lit.density_task import DensityFieldTask
+from bevlab.lit.evaluation import SplitEvaluation, read_results
 from bevlab.lit.task import BEVTask
 from bevlab.losses import count_multiclass, count_multilabel
 from bevlab.losses.motion import dynamic_class_mask
-from bevlab.metrics import MaskedIoU, SequenceCounts, confusion_counts, read_counts
+from bevlab.metrics import read_counts
 from bevlab.models.baselines import LabelFreeBaselines
 from bevlab.models.heads import FlowHead
 from bevlab.results import BadMetrics, read_metrics
@@ -307,41 +308,20 @@ def estimate_class_weights(
     return out
 
 
-@torch.no_grad()
 def evaluate(
     cfg: DictConfig, dm: BEVDataModule, task: BEVTask | None, split: str = "val"
 ) -> dict[str, dict]:
-    """IoU of the model (if any) and of the two label-free baselines on a split: per
-    method ``iou``, ``miou``, ``miou_present`` (``MaskedIoU``) and ``sequences``, the
+    """IoU of the model (if any) and of the two label-free baselines on a split, scored in
+    Lightning's predict loop on the job's devices and precision (``bevlab.lit.evaluation``):
+    per method ``iou``, ``miou``, ``miou_present`` (``MaskedIoU``) and ``sequences``, the
     counts per sequence (``SequenceCounts``)."""
     C, ml = len(cfg.dataset.class_names), cfg.dataset.multilabel
     baselines = LabelFreeBaselines(bev_grid(cfg), C, ml, cfg.eval.unproj_coarse)
-    meters = {k: MaskedIoU(C, ml) for k in baselines.names}
-    if task is not None:
-        task.eval()
-        meters["model"] = MaskedIoU(C, ml)
-    per_sequence = {k: SequenceCounts() for k in meters}
-    loader = dm.split_dataloader(split)
-    skipped: list[str] = []
-    seen: set[str] = set()
-    for batch in loader:
-        skipped.extend(batch["skipped"])
-        if not batch["meta"]:
-            continue
-        # the baselines need the reference frame's PV labels and depth
-        preds = baselines(batch) if "tgt_semantics" in batch else {}
-        if task is not None:
-            preds["model"] = task.model(batch["image"], batch["K"], batch["T_bev_cam"])
-        seqs = [m["seq_id"] for m in batch["meta"]]
-        for k, p in preds.items():
-            counts = confusion_counts(p, batch["bev_target"], batch["bev_valid"], ml)
-            meters[k].add_counts(counts.sum(0))
-            per_sequence[k].update(counts, seqs)
-            seen.add(k)
-    report_skipped(skipped, f"{split} evaluation")
-    return {
-        k: {**m.compute(), "sequences": per_sequence[k]} for k, m in meters.items() if k in seen
-    }
+    with tempfile.TemporaryDirectory(prefix="bevlab-eval-") as tmp:
+        out = Path(tmp) / "results.json"
+        evaluation = SplitEvaluation(task.model if task else None, baselines, C, ml, out, split)
+        run_predict(cfg, evaluation, dm.split_dataloader(split))
+        return read_results(out)
 
 
 def flat_metrics(
@@ -592,6 +572,32 @@ def make_trainer(
     )
 
 
+def eval_trainer(cfg: DictConfig) -> L.Trainer:
+    """The Trainer that scores evaluation splits: the job's accelerator, devices, strategy
+    and precision; no logger, checkpoint or callback but the progress bar."""
+    return L.Trainer(
+        accelerator=cfg.trainer.accelerator,
+        devices=cfg.trainer.devices,
+        num_nodes=cfg.trainer.get("num_nodes", 1),
+        strategy=cfg.trainer.get("strategy", "auto"),
+        precision=cfg.trainer.precision,
+        logger=False,
+        callbacks=[L.pytorch.callbacks.RichProgressBar()] if cfg.trainer.progress_bar else [],
+        enable_progress_bar=cfg.trainer.progress_bar,
+        enable_checkpointing=False,
+        enable_model_summary=False,
+        deterministic=cfg.trainer.deterministic,
+    )
+
+
+def run_predict(cfg: DictConfig, module: L.LightningModule, loader) -> None:
+    """``module``'s predict loop over ``loader`` on ``eval_trainer``: where evaluation
+    modules accumulate and write their scores (their ``predict_step`` returns nothing)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "predict returned None")
+        eval_trainer(cfg).predict(module, dataloaders=loader, return_predictions=False)
+
+
 def fit(trainer: L.Trainer, task: L.LightningModule, dm: BEVDataModule, run_dir: Path) -> None:
     """``trainer.fit``, resuming from ``run_dir/checkpoints/last.ckpt`` if present (at any
     step: the datamodule's state puts the sampler where the run stopped)."""
@@ -733,16 +739,13 @@ def train_density(cfg: DictConfig, run_dir: Path, callbacks: list | None = None)
     trainer = make_trainer(cfg, run_dir, timer, callbacks)
     fit(trainer, task, dm, run_dir)
     check_trained(int(trainer.global_step), cfg, run_dir)
-    task.eval()
-    skipped: list[str] = []
-    with torch.no_grad():
-        for batch in dm.split_dataloader("val"):
-            skipped.extend(batch["skipped"])
-            if batch["meta"]:
-                task.update_depth_metrics(task.render_depth(batch["image"], batch["K"]), batch)
-    report_skipped(skipped, "val evaluation")
+    with tempfile.TemporaryDirectory(prefix="bevlab-eval-") as tmp:
+        task.predict_out = Path(tmp) / "depth.json"
+        run_predict(cfg, task, dm.split_dataloader("val"))
+        depth = json.loads(task.predict_out.read_text())
+    task.predict_out = None
     metrics = {
-        **task.depth_metrics(),
+        **depth,
         **timer.summary(task),
         "step": int(trainer.global_step),
         "epoch": int(trainer.current_epoch),

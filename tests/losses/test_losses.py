@@ -71,3 +71,20 @@ def test_compiled_terms_equal_eager_at_every_pixel_count_and_follow_new_counts()
     for term in (eager, compiled):
         term.set_counts(torch.tensor([10.0, 20, 30, 40]), torch.tensor([1000.0, 50, 30, 10]))
     assert torch.allclose(eager(logits, target, valid), compiled(logits, target, valid), rtol=1e-5)
+
+
+def test_weighted_ce_is_pytorchs_weighted_mean_without_a_sync():
+    """sum(w l) / sum(w) over labelled pixels, as F.cross_entropy's mean; no labelled pixel
+    gives 0 with zero gradients (the old guard asked the host with .any() every step)."""
+    import torch.nn.functional as F
+
+    torch.manual_seed(0)
+    w = torch.tensor([0.5, 2.0, 1.0, 3.0])
+    ce = WeightedCE(4, class_weights=w.tolist())
+    logits = torch.randn(2, 4, 5, 6, requires_grad=True)
+    targets, valid = torch.randint(0, 4, (2, 5, 6)), torch.rand(2, 5, 6) > 0.3
+    want = F.cross_entropy(logits, torch.where(valid, targets, 255), weight=w, ignore_index=255)
+    assert torch.allclose(ce(logits, targets, valid), want, rtol=1e-6)
+    none = ce(logits, targets, torch.zeros_like(valid))
+    none.backward()
+    assert none == 0 and not logits.grad.any()

@@ -14,13 +14,19 @@ frame: the world's depth with ``ablation.targets.depth_source=gt``) inside
 
 from __future__ import annotations
 
+import json
+import math
 import time
+import warnings
+from pathlib import Path
 
 import lightning as L
 import torch
 import torch.nn.functional as F
 from torchmetrics import MeanAbsolutePercentageError, MeanMetric, MeanSquaredError
 
+from bevlab.data.datamodule import report_skipped
+from bevlab.data.encodings import atomic_write_bytes
 from bevlab.geometry import normalise_pixels, pixel_grid
 from bevlab.lit.checkpointing import RandomStateInCheckpoint
 from bevlab.lit.schedule import adamw_one_cycle
@@ -70,6 +76,8 @@ class DensityFieldTask(RandomStateInCheckpoint, L.LightningModule):
         self.delta1 = MeanMetric()
         self.val_photometric = MeanMetric()
         self.timing: dict[str, float] = {"forward": 0.0, "render_loss": 0.0, "n": 0}
+        self.predict_out: Path | None = None  # where predict writes the split's depth errors
+        self.skipped_samples: list[str] = []
 
     def render_depth(self, image: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
         """z-depth (B, H, W) in metres rendered by the field along the rays of ``image``
@@ -165,19 +173,38 @@ class DensityFieldTask(RandomStateInCheckpoint, L.LightningModule):
         self.delta1.update((torch.maximum(p / g, g / p) < 1.25).float())
 
     def depth_metrics(self) -> dict[str, float]:
-        """The accumulated depth errors (``val/depth/abs_rel`` ...), then reset."""
+        """The accumulated depth errors (``val/depth/abs_rel`` ...), summed across
+        processes, then reset; a metric nothing was accumulated into is left out (each is
+        computed on every process, the sum being a collective)."""
+        metrics = {
+            "val/depth/abs_rel": self.abs_rel,
+            "val/depth/rmse": self.rmse,
+            "val/depth/delta1": self.delta1,
+            "val/photometric": self.val_photometric,
+        }
         out = {}
-        if self.abs_rel.total > 0:
-            out = {
-                "val/depth/abs_rel": float(self.abs_rel.compute()),
-                "val/depth/rmse": float(self.rmse.compute()),
-                "val/depth/delta1": float(self.delta1.compute()),
-            }
-        if self.val_photometric.update_count:
-            out["val/photometric"] = float(self.val_photometric.compute())
-        for m in (self.abs_rel, self.rmse, self.delta1, self.val_photometric):
-            m.reset()
+        with warnings.catch_warnings():  # a metric not updated (on this process) computes nan
+            warnings.filterwarnings("ignore", ".*was called before the ``update`` method.*")
+            for name, m in metrics.items():
+                v = float(m.compute())
+                if math.isfinite(v):
+                    out[name] = v
+                m.reset()
         return out
+
+    def predict_step(self, batch: dict, batch_idx: int) -> None:
+        """Evaluation of a split (``bevlab.run.train_density``): the rendered depth's errors
+        accumulated; ``on_predict_epoch_end`` writes them to ``predict_out`` (rank 0)."""
+        self.skipped_samples.extend(batch["skipped"])
+        if batch["meta"]:
+            self.update_depth_metrics(self.render_depth(batch["image"], batch["K"]), batch)
+
+    def on_predict_epoch_end(self) -> None:
+        metrics = self.depth_metrics()
+        report_skipped(self.skipped_samples, "val evaluation")
+        self.skipped_samples = []
+        if self.trainer.is_global_zero and self.predict_out is not None:
+            atomic_write_bytes(self.predict_out, json.dumps(metrics).encode())
 
     def on_validation_epoch_end(self) -> None:
         for k, v in self.depth_metrics().items():

@@ -174,15 +174,18 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         if not batch["meta"]:
             return None
         terms = self._losses(batch)
-        for name, value in terms.items():
-            if not torch.isfinite(value):
-                ids = [f"{m['seq_id']}:{m['frame']}" for m in batch["meta"]]
-                msg = f"step {self.global_step}: loss term '{name}' is {value.item()} for batch {ids[:8]}"
-                if self.on_nonfinite == "stop":
-                    raise FloatingPointError(msg)
-                self.nonfinite_skipped += 1
-                print(f"skipped: {msg} ({self.nonfinite_skipped} so far)", flush=True)
-                return None
+        # one host synchronisation a step for all terms; the terms are named only on failure
+        if not torch.stack([v.detach() for v in terms.values()]).isfinite().all():
+            name, value = next((n, v) for n, v in terms.items() if not torch.isfinite(v))
+            ids = [f"{m['seq_id']}:{m['frame']}" for m in batch["meta"]]
+            msg = (
+                f"step {self.global_step}: loss term '{name}' is {value.item()} for batch {ids[:8]}"
+            )
+            if self.on_nonfinite == "stop":
+                raise FloatingPointError(msg)
+            self.nonfinite_skipped += 1
+            print(f"skipped: {msg} ({self.nonfinite_skipped} so far)", flush=True)
+            return None
         for name, value in terms.items():
             self.log(f"train/{name}", value, prog_bar=False, batch_size=len(batch["meta"]))
         loss = self.total_loss(terms)

@@ -109,9 +109,14 @@ class WeightedCE(nn.Module):
         self, logits: torch.Tensor, targets: torch.Tensor, valid: torch.Tensor
     ) -> torch.Tensor:
         t = torch.where(valid, targets, torch.full_like(targets, self.ignore_index))
-        if not (t != self.ignore_index).any():
-            return logits.sum() * 0.0
-        return F.cross_entropy(logits, t, weight=self.weight, ignore_index=self.ignore_index)
+        # PyTorch's weighted mean, sum(w l) / sum(w), with no host synchronisation: a
+        # batch with no valid pixel gives 0 (and no gradient), not 0 / 0
+        labelled = t != self.ignore_index
+        total = torch.where(labelled, self.weight[t.clamp(0, len(self.weight) - 1)], 0.0).sum()
+        loss = F.cross_entropy(
+            logits, t, weight=self.weight, ignore_index=self.ignore_index, reduction="sum"
+        )
+        return loss / total.clamp(min=torch.finfo(total.dtype).tiny)
 
 
 class Dice(nn.Module):

@@ -34,7 +34,7 @@ def confusion_counts(
 class MaskedIoU(Metric):
     """IoU per class under a valid mask.
 
-    ``update(logits (B, C, Hb, Wb), target, valid (B, Hb, Wb))``; multilabel targets are
+    ``update(logits (B, C, Hb, Wb), target, valid (B, Hb, Wb))`` or ``update(counts)``; multilabel targets are
     (B, C, Hb, Wb) bool and predictions sigmoid > 0.5; multiclass targets are (B, Hb, Wb)
     ids and predictions the argmax. ``compute()`` returns ``iou`` (C,), ``miou`` (mean over
     all classes: a class never predicted nor present counts 0, the thesis' "Mean") and
@@ -51,11 +51,18 @@ class MaskedIoU(Metric):
                 k, default=torch.zeros(num_classes, dtype=torch.float64), dist_reduce_fx="sum"
             )
 
-    def update(self, logits: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> None:
-        self.add_counts(confusion_counts(logits, target, valid, self.multilabel).sum(0))
-
-    def add_counts(self, counts: torch.Tensor) -> None:
-        """Add TP, FP, FN counts (3, C) (e.g. summed from ``confusion_counts``)."""
+    def update(
+        self,
+        logits: torch.Tensor,
+        target: torch.Tensor | None = None,
+        valid: torch.Tensor | None = None,
+    ) -> None:
+        """Add a batch: ``(logits, target, valid)``, or its counts (B, 3, C) alone (of
+        ``confusion_counts``, when the caller needs them too)."""
+        counts = (
+            logits if target is None else confusion_counts(logits, target, valid, self.multilabel)
+        )
+        counts = counts.sum(0)
         self.tp += counts[0]
         self.fp += counts[1]
         self.fn += counts[2]

@@ -27,12 +27,36 @@ class SequenceCounts:
             self.counts[seq] = self.counts[seq] + c if seq in self.counts else c.clone()
         self.samples += len(seq_ids)
 
-    def as_json(self, class_names: list[str]) -> dict:
+    def state(self) -> dict:
+        """``{"samples": n, "sequences": {seq_id: [[tp], [fp], [fn]]}}`` (JSON-ready)."""
         return {
-            "classes": list(class_names),
             "samples": self.samples,
             "sequences": {k: v.tolist() for k, v in sorted(self.counts.items())},
         }
+
+    def as_json(self, class_names: list[str]) -> dict:
+        """A ``counts.json`` block: the state with its class names."""
+        return {"classes": list(class_names), **self.state()}
+
+    @classmethod
+    def from_json(cls, block: dict) -> SequenceCounts:
+        """The counts of a ``state()`` or ``as_json`` block."""
+        out = cls()
+        out.samples = int(block["samples"])
+        out.counts = {
+            k: torch.tensor(v, dtype=torch.float64) for k, v in block["sequences"].items()
+        }
+        return out
+
+    @classmethod
+    def merged(cls, parts: list[SequenceCounts]) -> SequenceCounts:
+        """The counts of disjoint shards of a split (e.g. one per process), added."""
+        out = cls()
+        for p in parts:
+            for seq, c in p.counts.items():
+                out.counts[seq] = out.counts[seq] + c if seq in out.counts else c.clone()
+            out.samples += p.samples
+        return out
 
 
 def read_counts(path: Path) -> dict[str, dict]:

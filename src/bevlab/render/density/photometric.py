@@ -80,7 +80,8 @@ def reconstruction_loss(
         )
     best = torch.stack(errs, 1).min(1).values
     ok = torch.isfinite(best)
-    loss = best[ok].mean() if ok.any() else depth.sum() * 0.0
+    # the mean over ok pixels with no host synchronisation (none ok: 0, no gradient)
+    loss = torch.where(ok, best, 0.0).sum() / ok.sum().clamp(min=1)
     return loss, ok
 
 

@@ -1,0 +1,102 @@
+"""Scoring an evaluation split through Lightning: the model (if any) and the label-free
+baselines on the same batches, in the Trainer's predict loop, so on its devices, with its
+precision and across its processes.
+
+``SplitEvaluation`` accumulates, per method, TP / FP / FN over the split (``MaskedIoU``,
+summed across processes by torchmetrics) and per sequence (``SequenceCounts``, gathered to
+rank 0). Predict is the loop whose distributed sampler shards the split without repeating
+samples (the test loop's pads shards with duplicates, which would count them twice). Rank 0
+writes the results to ``out`` as JSON, which ``read_results`` turns back into
+``{method: {"iou", "miou", "miou_present", "sequences"}}``: a file, so that the results
+reach the launching process under every strategy, spawned processes included.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import lightning as L
+import torch
+import torch.distributed as dist
+from torch import nn
+
+from bevlab.data.datamodule import report_skipped
+from bevlab.data.encodings import atomic_write_bytes
+from bevlab.metrics import MaskedIoU, SequenceCounts, confusion_counts
+
+
+class SplitEvaluation(L.LightningModule):
+    """``model`` (image, K, T_bev_cam) -> BEV logits, or None for the baselines alone;
+    ``baselines`` batch -> {name: BEV logits}, run where the batch carries the reference
+    frame's PV labels and depth; results of ``C`` classes written to ``out``."""
+
+    def __init__(
+        self,
+        model: nn.Module | None,
+        baselines: nn.Module,
+        num_classes: int,
+        multilabel: bool,
+        out: Path,
+        split: str = "val",
+    ):
+        super().__init__()
+        self.model, self.baselines = model, baselines
+        self.multilabel, self.out, self.split = multilabel, Path(out), split
+        names = [*baselines.names, *(["model"] if model is not None else [])]
+        self.meters = nn.ModuleDict({k: MaskedIoU(num_classes, multilabel) for k in names})
+        self.per_sequence = {k: SequenceCounts() for k in names}
+        self.skipped: list[str] = []
+
+    def predict_step(self, batch: dict, batch_idx: int) -> None:
+        self.skipped.extend(batch["skipped"])
+        if not batch["meta"]:
+            return None
+        preds = self.baselines(batch) if "tgt_semantics" in batch else {}
+        if self.model is not None:
+            preds["model"] = self.model(batch["image"], batch["K"], batch["T_bev_cam"])
+        seqs = [m["seq_id"] for m in batch["meta"]]
+        for k, p in preds.items():
+            counts = confusion_counts(
+                p.float(), batch["bev_target"], batch["bev_valid"], self.multilabel
+            )
+            self.meters[k].update(counts)
+            self.per_sequence[k].update(counts, seqs)
+        return None
+
+    def on_predict_epoch_end(self) -> None:
+        parts = [(self.per_sequence, self.skipped)]
+        if dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1:
+            parts = [None] * dist.get_world_size()
+            dist.all_gather_object(parts, (self.per_sequence, self.skipped))
+        per_sequence = {k: SequenceCounts.merged([p[0][k] for p in parts]) for k in self.meters}
+        seen = [k for k, s in per_sequence.items() if s.samples]  # the same on every rank
+        results = {k: self.meters[k].compute() for k in seen}  # a collective: every rank
+        if not self.trainer.is_global_zero:
+            return
+        report_skipped([m for p in parts for m in p[1]], f"{self.split} evaluation")
+        out = {
+            k: {
+                "iou": r["iou"].tolist(),
+                "miou": float(r["miou"]),
+                "miou_present": float(r["miou_present"]),
+                "sequences": per_sequence[k].state(),
+            }
+            for k, r in results.items()
+        }
+        atomic_write_bytes(self.out, json.dumps(out).encode())
+
+
+def read_results(path: Path) -> dict[str, dict]:
+    """What ``SplitEvaluation`` wrote: per method ``iou`` (C,) float64, ``miou``,
+    ``miou_present`` (0-d tensors) and ``sequences`` (``SequenceCounts``)."""
+    data = json.loads(Path(path).read_text())
+    return {
+        k: {
+            "iou": torch.tensor(r["iou"], dtype=torch.float64),
+            "miou": torch.tensor(r["miou"], dtype=torch.float64),
+            "miou_present": torch.tensor(r["miou_present"], dtype=torch.float64),
+            "sequences": SequenceCounts.from_json(r["sequences"]),
+        }
+        for k, r in data.items()
+    }
