@@ -130,3 +130,30 @@ def test_kitti360_frames_with_a_pose_get_depth_the_reader_finds(setup, tmp_path)
         depth_source="m3d_test", pv_to_bev={"road": "road"}, size=(fx.W, fx.H),
     )  # fmt: skip
     assert torch.allclose(ds[0]["tgt_depth"], torch.tensor(expected), rtol=1e-2)
+
+
+def test_lidar_depth_projects_the_nearest_sweep_with_no_network(tmp_path, capsys):
+    """The fixture's LiDAR is a wall 30 m ahead of the camera at ground height: a keyframe
+    sees it at z = 30 m on row round(1.5 / 30 fx + cy); a sweep 1 m further on takes the
+    keyframe's sweep (nearest in time) and sees it 29 m away, one row lower."""
+    from tests.fixtures import nuscenes as fx
+
+    root = write_nuscenes(tmp_path / "nuscenes")
+    argv = ["depth", "--source", "lidar", "--root", str(root), "--version", "v1.0-mini"]
+    assert main(argv) == 0
+    store = DepthStore(root / "bevlab" / "depth" / "lidar")
+    assert store.meta["model"] == "lidar"
+    for token, z in (("sd_cam_0_0", fx.WALL_Z), ("sd_cam_0_1", fx.WALL_Z - 1.0)):
+        d = store.read(token)
+        assert d.shape == (H, W)
+        rows = torch.nonzero(d > 0)[:, 0].unique().tolist()
+        assert rows == [round(1.5 / z * FX + H / 2)], (token, rows)
+        assert (d[d > 0] == z).all() and (d > 0).sum() == W
+    s = NuScenesIndex(root, "v1.0-mini")
+    from bevlab.data.nuscenes import NuScenesSequences
+
+    ds = NuScenesSequences(s, "train", root / "bevlab" / "pon_labels", size=(W, H),
+                           depth_source="lidar")  # fmt: skip
+    assert ds[0]["tgt_valid"].any() and ds[0]["tgt_valid"].float().mean() < 0.05  # sparse
+    assert main(argv) == 0 and "already in" in capsys.readouterr().out  # resumes
+    refused(capsys, ["depth", "--dataset", "kitti360", *argv[1:]], r"--source lidar: nuScenes")

@@ -47,8 +47,8 @@ from shapely import affinity
 from shapely.geometry import Polygon, box
 
 from bevlab.data.encodings import encode_multilabel
+from bevlab.data.lidar import apply, pose, read_lidar
 from bevlab.data.nuscenes import PON_CLASSES, PON_EXTENTS, PON_GRID, PON_RESOLUTION, read_table
-from bevlab.geometry import from_quaternion
 
 _X1, _Z1, _X2, _Z2 = PON_EXTENTS
 FILLS = ("convex", "poly")  # cv2.fillConvexPoly (PON's released code) | cv2.fillPoly
@@ -118,20 +118,13 @@ class LabelJob:
     T_global_lidar: np.ndarray  # (4, 4) float64, at the LiDAR keyframe's own ego pose
 
 
-def _pose(record: dict) -> np.ndarray:
-    """T (4, 4) float64 of a record's rotation (w, x, y, z) and translation (global metres:
-    float64, as they are km from the map origin)."""
-    q, t = (torch.tensor(record[k], dtype=torch.float64) for k in ("rotation", "translation"))
-    return from_quaternion(q, t).numpy()
-
-
 def bottom_corners(ann: dict) -> np.ndarray:
     """(4, 3) global corners of a sample_annotation's bottom face (size = w, l, h), in the
     devkit's order (``Box.bottom_corners``: front right, front left, rear left, rear right)."""
     width, length, h = ann["size"]
     x, y = length, width
     local = np.array([[x, -y, -h], [x, y, -h], [-x, y, -h], [-x, -y, -h]], dtype=np.float64) / 2
-    T = _pose(ann)
+    T = pose(ann)
     return local @ T[:3, :3].T + T[:3, 3]
 
 
@@ -172,8 +165,8 @@ def label_jobs(root: Path, version: str) -> list[LabelJob]:
                 f"{root / version / 'sample_data.json'}: sample {sample} has no LIDAR_TOP keyframe"
             )
         c = calib[sd["calibrated_sensor_token"]]
-        T_global_cam = _pose(ego[sd["ego_pose_token"]]) @ _pose(c)
-        T_global_lidar = _pose(ego[lidar["ego_pose_token"]]) @ _pose(
+        T_global_cam = pose(ego[sd["ego_pose_token"]]) @ pose(c)
+        T_global_lidar = pose(ego[lidar["ego_pose_token"]]) @ pose(
             calib[lidar["calibrated_sensor_token"]]
         )
         K = c["camera_intrinsic"]
@@ -186,24 +179,6 @@ def label_jobs(root: Path, version: str) -> list[LabelJob]:
             float(K[0][2]), int(sd["width"]), boxes, root / lidar["filename"], T_global_lidar,
         ))  # fmt: skip
     return jobs
-
-
-def read_lidar(path: Path) -> np.ndarray:
-    """(N, 3) points of a nuScenes ``.pcd.bin`` (float32 x 5: x, y, z, intensity, ring)."""
-    try:
-        raw = np.fromfile(path, dtype=np.float32)
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: file is missing") from None
-    if raw.size % 5:
-        raise ValueError(
-            f"{path}: {raw.size} floats, not a multiple of 5 (x, y, z, intensity, ring)"
-        )
-    return raw.reshape(-1, 5)[:, :3].astype(np.float64)
-
-
-def _apply(T: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Points (N, 3) moved by T (4, 4)."""
-    return points @ T[:3, :3].T + T[:3, 3]
 
 
 def plane_affine(T_global_cam: np.ndarray) -> np.ndarray:
@@ -283,7 +258,7 @@ def make_labels(job: LabelJob, layers: dict, fill: str = "convex") -> np.ndarray
         fill_polygon(masks[PON_CLASSES.index(name) if name else -1], xz, 1, fill)
     labels = masks.astype(bool)
     invalid = labels[-1] | ~visible(job.fx, job.cx, job.width)
-    cam = _apply(np.linalg.inv(job.T_global_cam), _apply(job.T_global_lidar, read_lidar(job.lidar)))
+    cam = apply(np.linalg.inv(job.T_global_cam), apply(job.T_global_lidar, read_lidar(job.lidar)))
     invalid |= occluded(cam)
     return encode_multilabel(torch.from_numpy(labels[:-1]), torch.from_numpy(~invalid))
 

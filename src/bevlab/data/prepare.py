@@ -6,7 +6,9 @@ Commands:
             of a KITTI-360 root (``--dataset kitti360``), into ``<root>/bevlab/depth/<name>/``
             in a format stated in its ``meta.json`` (``bevlab.data.depth_store``);
             resumable: frames already stored are skipped, so rerunning the same command
-            continues.
+            continues. ``--source lidar`` (nuScenes): instead, the sparse z-depth of the
+            LIDAR_TOP sweep nearest in time projected into the camera (``bevlab.data.lidar``;
+            no network; folder ``lidar``, ``dataset.depth_source=lidar``).
 
     nuscenes_labels
             PON's BEV labels of every CAM_FRONT keyframe of a nuScenes root from the map
@@ -44,6 +46,7 @@ from rich.progress import Progress
 from bevlab.data.depth_store import FORMATS, DepthStore
 from bevlab.data.encodings import atomic_write_bytes, read_rgb, write_png
 from bevlab.data.kitti360 import image_path, read_cam0_to_world, read_perspective
+from bevlab.data.lidar import frame_depth, lidar_frames
 from bevlab.data.nuscenes import PON_CLASSES, NuScenesIndex, missing_dataset, not_found
 from bevlab.data.prepare_depth import load_metric3d, predict_depth
 from bevlab.data.prepare_pv import PVFrame, check_class_map, import_pv
@@ -90,11 +93,45 @@ def kitti360_frames(root: Path) -> list[FrameImage]:
 
 def depth(a: argparse.Namespace) -> int:
     root = Path(a.root)
-    a.name = a.name or "metric3d_" + a.model.removeprefix("metric3d_vit_")
-    frames = nuscenes_frames(root, a.version) if a.dataset == "nuscenes" else kitti360_frames(root)
-    folder = root / "bevlab" / "depth" / a.name
-    provenance = {"model": a.model, "checkpoint": Path(a.checkpoint).name}
     wanted = {"format": a.format, **({"scale": a.scale} if a.format == "png_uint16" else {})}
+    if a.source == "lidar":
+        if a.dataset != "nuscenes":
+            raise ValueError("--source lidar: nuScenes' LIDAR_TOP only (KITTI-360's is not read)")
+        missing = missing_dataset(root, a.version)
+        if missing:
+            raise FileNotFoundError(not_found(root, a.version, missing, "--version"))
+        frames = lidar_frames(root, a.version)
+        provenance = {"model": "lidar", "source": "LIDAR_TOP, nearest sweep in time"}
+        folder = root / "bevlab" / "depth" / (a.name or "lidar")
+        return store_depth(folder, frames, wanted, provenance, lambda: frame_depth)
+    if not a.hub or not a.checkpoint:
+        raise ValueError("--source metric3d needs --hub <Metric3D clone> and --checkpoint <.pth>")
+    frames = nuscenes_frames(root, a.version) if a.dataset == "nuscenes" else kitti360_frames(root)
+    folder = (
+        root / "bevlab" / "depth" / (a.name or "metric3d_" + a.model.removeprefix("metric3d_vit_"))
+    )
+    provenance = {"model": a.model, "checkpoint": Path(a.checkpoint).name}
+
+    def metric3d():
+        net = load_metric3d(a.hub, a.model, a.checkpoint)
+
+        def predict(f: FrameImage):
+            rgb = read_rgb(f.image)
+            if (rgb.shape[1], rgb.shape[0]) != tuple(f.size):
+                raise ValueError(
+                    f"{f.image}: {rgb.shape[1]}x{rgb.shape[0]}, but the calibration is for {f.size}"
+                )
+            return predict_depth(net, rgb, f.fx)
+
+        return predict
+
+    return store_depth(folder, frames, wanted, provenance, metric3d)
+
+
+def store_depth(folder: Path, frames: list, wanted: dict, provenance: dict, source) -> int:
+    """Write the depth of every frame (``.key``) not yet in ``folder``; ``source()`` gives
+    the function frame -> (H, W) metres, made (a network loaded) only when there is work
+    and before any file is written. A folder that holds other depth is refused."""
     store = None
     if (folder / "meta.json").is_file():  # resuming: the folder must hold the same depth
         store = DepthStore(folder)
@@ -108,18 +145,13 @@ def depth(a: argparse.Namespace) -> int:
     print(f"{len(frames)} frames, {len(frames) - len(todo)} already in {folder}")
     if not todo:
         return 0
-    net = load_metric3d(a.hub, a.model, a.checkpoint)  # before any file is written
+    depth_of = source()
     if store is None:
-        store = DepthStore.create(folder, a.format, a.scale, **provenance)
+        store = DepthStore.create(folder, wanted["format"], wanted.get("scale"), **provenance)
     with Progress() as bar:
         task = bar.add_task("depth", total=len(todo))
         for f in todo:
-            rgb = read_rgb(f.image)
-            if (rgb.shape[1], rgb.shape[0]) != tuple(f.size):
-                raise ValueError(
-                    f"{f.image}: {rgb.shape[1]}x{rgb.shape[0]}, but the calibration is for {f.size}"
-                )
-            store.write(f.key, predict_depth(net, rgb, f.fx))
+            store.write(f.key, depth_of(f))
             bar.advance(task)
     print(json.dumps({"stored": len(todo), "folder": str(folder)}))
     return 0
@@ -216,7 +248,7 @@ def main(argv=None) -> int:
         prog="python -m bevlab.data.prepare", description=__doc__.split("\n")[0]
     )
     sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("depth", help="Metric3D v2 depth of every frame of a dataset")
+    d = sub.add_parser("depth", help="Metric3D v2 (or LiDAR) depth of every frame of a dataset")
     d.add_argument("--dataset", default="nuscenes", choices=("nuscenes", "kitti360"))
     d.add_argument(
         "--root",
@@ -225,8 +257,15 @@ def main(argv=None) -> int:
         "data_2d_raw/, data_poses/)",
     )
     d.add_argument("--version", default="v1.0-trainval", help="nuScenes version")
-    d.add_argument("--hub", required=True, help="local clone of YvanYin/Metric3D (has hubconf.py)")
-    d.add_argument("--checkpoint", required=True, help="local Metric3D checkpoint (.pth)")
+    d.add_argument(
+        "--source",
+        default="metric3d",
+        choices=("metric3d", "lidar"),
+        help="metric3d: Metric3D v2 on each image (the thesis'); lidar: nuScenes' LIDAR_TOP "
+        "sweep nearest in time projected into the camera, sparse, no network (bevlab.data.lidar)",
+    )
+    d.add_argument("--hub", help="metric3d: local clone of YvanYin/Metric3D (has hubconf.py)")
+    d.add_argument("--checkpoint", help="metric3d: local Metric3D checkpoint (.pth)")
     d.add_argument(
         "--model",
         default="metric3d_vit_giant2",
@@ -237,7 +276,7 @@ def main(argv=None) -> int:
         "--name",
         default=None,
         help="the depth source name (dataset.depth_source); default metric3d_<size>, e.g. "
-        "metric3d_giant2",
+        "metric3d_giant2, or lidar",
     )
     d.add_argument("--format", default="npy_float16", choices=FORMATS)
     d.add_argument("--scale", type=float, default=256.0, help="value per metre (png_uint16 only)")
