@@ -1,10 +1,16 @@
 """Scan a dataset on disk and report every problem at once:
-``python -m bevlab.data.check [dataset=...] [profile=...] [root=<folder>]``.
+``python -m bevlab.data.check [dataset=...] [mode=...] [profile=...] [root=<folder>]``.
 
-Checks each sequence's ``meta.json`` (readable, complete, finite poses, K and image size
-agree) and every frame file (present, readable, in its folder's format: bit depth and
-channels; the size of the image; depth non-negative; PV ids
-within the scheme; BEV labels within the classes). Exit code 1 when problems were found.
+The synthetic format: each sequence's ``meta.json`` (readable, complete, finite poses, K
+and image size agree) and every frame file (present, readable, in its folder's format: bit
+depth and channels; the size of the image; depth non-negative; PV ids within the scheme;
+BEV labels within the classes).
+
+A real dataset (nuScenes, KITTI-360, VS-Sim, in their native layouts): every file the job
+of that config reads, split by split (the training split in the job's ``mode``, val and
+test as evaluation reads them): images, BEV labels, depth and PV labels of every target
+frame, each missing group with the command that makes it (the readers' own checks, all of
+them at once). Exit code 1 when problems were found.
 """
 
 from __future__ import annotations
@@ -20,15 +26,28 @@ from bevlab.world.schemes import IGNORE, get_scheme
 from bevlab.world.writer import FOLDERS, frame_problem, meta_problem
 
 
-def require_files(what: str, paths: list[Path], how: str) -> None:
-    """Stop before any work when some of ``paths`` (what a dataset split needs) are
-    missing: one message with how many, the first few, and ``how`` to make them."""
+def missing_files(what: str, paths: list[Path], how: str) -> str | None:
+    """The problem of ``paths`` (what a dataset split needs) when some are missing: how
+    many, the first few, and ``how`` to make them; None when all are there."""
     missing = [p for p in paths if not p.exists()]
-    if missing:
-        raise FileNotFoundError(
-            f"{what}: {len(missing)} of {len(paths)} files missing (e.g. "
-            f"{[str(p) for p in missing[:4]]}); {how}"
-        )
+    if not missing:
+        return None
+    return (
+        f"{what}: {len(missing)} of {len(paths)} files missing (e.g. "
+        f"{[str(p) for p in missing[:4]]}); {how}"
+    )
+
+
+def require_files(what: str, paths: list[Path], how: str) -> None:
+    """Stop before any work when some of ``paths`` are missing (``missing_files``)."""
+    require_all([missing_files(what, paths, how)])
+
+
+def require_all(problems: list[str | None]) -> None:
+    """Stop before any work with every problem found (one a line), if any."""
+    found = [p for p in problems if p]
+    if found:
+        raise FileNotFoundError("\n".join(found))
 
 
 def check_sequence(seq_dir: Path) -> list[str]:
@@ -90,6 +109,26 @@ def check_dataset(root: Path) -> tuple[int, list[str]]:
     return len(seqs), problems
 
 
+def check_job_data(cfg) -> tuple[int, list[str]]:
+    """(samples, problems) of a real dataset for the job ``cfg`` (module docstring)."""
+    from bevlab.run import build_datamodule
+
+    dm = build_datamodule(cfg, cfg.mode)
+    try:
+        dm.prepare_data()
+    except (FileNotFoundError, ValueError) as e:
+        return 0, str(e).splitlines()
+    splits = [("train", lambda: dm.make_split("train", dm.targets, train=True))]
+    splits += [(s, lambda s=s: dm.eval_set(s)) for s in ("val", "test") if dm.has_split(s)]
+    n, problems = 0, []
+    for split, make in splits:
+        try:
+            n += len(make())
+        except (FileNotFoundError, ValueError) as e:
+            problems += [f"{split}: {line}" for line in str(e).splitlines()]
+    return n, problems
+
+
 def main(argv: list[str]) -> int:
     root = next((a.split("=", 1)[1] for a in argv if a.startswith("root=")), None)
     if root is None:
@@ -104,8 +143,14 @@ def main(argv: list[str]) -> int:
         with initialize_config_dir(version_base="1.3", config_dir=str(CONF_DIR)):
             cfg = compose("train", overrides=argv)
         if cfg.dataset.kind != "synthetic":
-            print(f"check: dataset '{cfg.dataset.name}': only the synthetic format is read yet")
-            return 2
+            n, problems = check_job_data(cfg)
+            for p in problems:
+                print(p)
+            print(
+                f"check: {n} samples of {cfg.dataset.name} at {cfg.dataset.root} (mode "
+                f"{cfg.mode}): {len(problems)} problem(s)"
+            )
+            return 1 if problems else 0
         spec = DatasetSpec.from_dict(OmegaConf.to_container(cfg.dataset.world, resolve=True))
         root = cfg.dataset.root or cache_root(cfg.paths.cache_dir, spec)
     n, problems = check_dataset(Path(root))

@@ -122,11 +122,13 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
             self.train_set = self.make_split("train", self.targets, train=True)
             if not self.label_free:
                 self.train_set = self.train_set.select(self.labelled(self.train_set))
-        self.val_set = self._eval_set("val")
-        self.test_set = self._eval_set("test") if self.has_split("test") else self.val_set
+        self.val_set = self.eval_set("val")
+        self.test_set = self.eval_set("test") if self.has_split("test") else self.val_set
         self.curve_set = spread_subset(self.val_set, self.curve_samples)
 
-    def _eval_set(self, split: str):
+    def eval_set(self, split: str):
+        """The evaluation set of ``split``: BEV labels, and the reference frame as the only
+        target (the baselines' PV labels and depth), up to ``max_val_samples``."""
         depth = "gt" if self.mode == "density" else "pred"
         ds = self.make_split(split, TargetConfig(offsets=(0,), depth_source=depth), train=False)
         return spread_subset(ds, self.max_val_samples)

@@ -45,7 +45,7 @@ import numpy as np
 import torch
 from PIL import Image
 
-from bevlab.data.check import require_files
+from bevlab.data.check import missing_files, require_all
 from bevlab.data.depth_store import DepthStore
 from bevlab.data.encodings import read_png, read_rgb
 from bevlab.data.pv_labels import IGNORE, multiclass_lut, read_class_map
@@ -232,40 +232,61 @@ class Kitti360Sequences(ReferenceFrames):
         self._id_lut = self._skyeye_lut()
         # pitch > 0 is nose up in CameraMount; camera_pitch counts degrees down
         self._bev_T = CameraMount(height=self.camera_height, pitch=-self.camera_pitch).T_bev_cam()
+        problems = [missing_files(
+            f"images in {root / 'data_2d_raw'}", self.image_files(),
+            "download KITTI-360's data_2d_raw (image_00, data_rect) into dataset.root",
+        )]  # fmt: skip
         if self.load_bev:
-            require_files(
+            problems.append(missing_files(
                 f"SkyEye's BEV labels in {self.kitti.labels_root / 'bev_msk' / 'bev_ortho'}",
                 [self._mask_path(self.sample_id(r)) for r in self.index],
                 "download KITTI-360-BEV (SkyEye) into dataset.labels_root",
-            )
+            ))  # fmt: skip
         if self.with_targets:
-            depth_dir = root / "bevlab" / "depth" / self.depth_source
-            if not depth_dir.is_dir():
-                raise FileNotFoundError(
-                    f"{depth_dir}: no precomputed depth for RendBEV (one file per frame, "
-                    f"<seq>/<frame>); python -m bevlab.data.prepare depth --dataset kitti360 "
-                    f"--root {root} --hub <Metric3D clone> --checkpoint <.pth> --name "
-                    f"{self.depth_source}"
-                )
-            self.depth = DepthStore(depth_dir)
-            self.pv_dir = Path(self.pv_root or root / "bevlab" / "pv" / self.pv_source)
-            self._pv_lut = self._pv_mapping()
             targets = sorted(self._target_frames())
-            require_files(
-                f"depth in {depth_dir}",
-                [self.depth.path(f"{s}/{f:010d}") for s, f in targets],
+            depth_dir = root / "bevlab" / "depth" / self.depth_source
+            how = (
                 f"python -m bevlab.data.prepare depth --dataset kitti360 --root {root} --hub "
-                f"<Metric3D clone> --checkpoint <.pth> --name {self.depth_source}",
+                f"<Metric3D clone> --checkpoint <.pth> --name {self.depth_source}"
             )
-            gt = self.targets.pv_source == "gt"
-            require_files(
-                "PV labels" + (" (KITTI-360's ground truth)" if gt else f" in {self.pv_dir}"),
-                [self._pv_path(s, f) for s, f in targets],
-                "KITTI-360's data_2d_semantics holds the training drives only"
-                if gt
-                else f"python -m bevlab.data.prepare pv --dataset kitti360 --root {root} --from "
-                f"<label PNGs> --classes <map.json> --name <name> (or dataset.pv_root)",
-            )
+            if not depth_dir.is_dir():
+                problems.append(
+                    f"{depth_dir}: no precomputed depth for RendBEV (one file per frame, "
+                    f"<seq>/<frame>); {how}"
+                )
+            else:
+                self.depth = DepthStore(depth_dir)
+                problems.append(missing_files(
+                    f"depth in {depth_dir}",
+                    [self.depth.path(f"{s}/{f:010d}") for s, f in targets], how,
+                ))  # fmt: skip
+            self.pv_dir = Path(self.pv_root or root / "bevlab" / "pv" / self.pv_source)
+            try:
+                self._pv_lut = self._pv_mapping()
+            except FileNotFoundError as e:
+                problems.append(str(e))
+            else:
+                gt = self.targets.pv_source == "gt"
+                problems.append(missing_files(
+                    "PV labels" + (" (KITTI-360's ground truth)" if gt else f" in {self.pv_dir}"),
+                    [self._pv_path(s, f) for s, f in targets],
+                    "KITTI-360's data_2d_semantics holds the training drives only"
+                    if gt
+                    else f"python -m bevlab.data.prepare pv --dataset kitti360 --root {root} "
+                    f"--from <label PNGs> --classes <map.json> --name <name> (or dataset.pv_root)",
+                ))  # fmt: skip
+        require_all(problems)
+
+    def image_files(self) -> list[Path]:
+        """The images the samples read: reference frames, and targets with target_images."""
+        paths = {image_path(self.kitti.root, *self._ref_frame(r)) for r in self.index}
+        if self.with_targets and self.target_images:
+            paths |= {image_path(self.kitti.root, s, f) for s, f in self._target_frames()}
+        return sorted(paths)
+
+    def _ref_frame(self, ref: tuple[str, int]) -> tuple[str, int]:
+        seq, k = ref
+        return seq, self.frames[seq][k]
 
     def _target_frames(self) -> set[tuple[str, int]]:
         """(seq, frame) of every frame a sample renders into (clipped at the drive's ends)."""

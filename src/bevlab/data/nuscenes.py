@@ -38,7 +38,7 @@ import numpy as np
 import torch
 from PIL import Image
 
-from bevlab.data.check import require_files
+from bevlab.data.check import missing_files, require_all
 from bevlab.data.depth_store import DepthStore
 from bevlab.data.encodings import decode_multilabel, read_png, read_rgb
 from bevlab.data.pv_labels import multilabel_lut, read_class_map
@@ -214,42 +214,55 @@ class NuScenesSequences(ReferenceFrames):
                 "ground truth; use pseudo (dataset.pv_source names the labels)"
             )
         prepare = f"python -m bevlab.data.prepare {{}} --root {self.nusc.root} --version {self.nusc.version}"
+        problems = [missing_files(
+            f"images in {self.nusc.root}", self.image_files(),
+            "download nuScenes' samples/ and sweeps/ (CAM_FRONT) into dataset.root",
+        )]  # fmt: skip
         if self.load_bev:
             out = "" if self.labels_root == bevlab / "pon_labels" else f" --out {self.labels_root}"
-            require_files(
+            problems.append(missing_files(
                 f"PON BEV labels in {self.labels_root} (dataset.labels_root)",
                 [self.labels_root / f"{self.nusc.scenes[s][k].token}.png" for s, k in self.index],
                 prepare.format("nuscenes_labels")
                 + out
                 + ", or set dataset.labels_root to the folder of labels made by PON's script",
-            )
+            ))  # fmt: skip
         if self.with_targets:
-            for d, what, how in (
-                (self.depth_dir, "depth", " --hub <Metric3D clone> --checkpoint <.pth> --name "),
-                (self.pv_dir, "pv", " --from <label PNGs> --classes <map.json> --name "),
-            ):
-                if not d.is_dir():
-                    raise FileNotFoundError(
-                        f"{d}: no precomputed {what} for RendBEV (one file per sample_data "
-                        f"token); {prepare.format(what)}{how}{d.name}"
-                    )
-            self.depth = DepthStore(self.depth_dir)
-            where = self.pv_dir / "classes.json"
-            classes, to_bev = read_class_map(where)
-            self._lut, self._pv_ok = multilabel_lut(classes, to_bev, PON_CLASSES, str(where))
-            frames = {t.token for t in self._target_frames()}
-            require_files(
-                f"depth in {self.depth_dir}",
-                [self.depth.path(t) for t in sorted(frames)],
-                prepare.format("depth")
-                + f" --hub <Metric3D clone> --checkpoint <.pth> --name {self.depth_source}",
-            )
-            require_files(
-                f"PV labels in {self.pv_dir}",
-                [self.pv_dir / f"{t}.png" for t in sorted(frames)],
-                prepare.format("pv")
+            frames = sorted({t.token for t in self._target_frames()})
+            how = {
+                "depth": prepare.format("depth") + " --hub <Metric3D clone> --checkpoint <.pth> "
+                f"--name {self.depth_source} (or --source lidar --name {self.depth_source})",
+                "pv": prepare.format("pv")
                 + f" --from <label PNGs> --classes <map.json> --name {self.pv_source}",
-            )
+            }
+            for d, what in ((self.depth_dir, "depth"), (self.pv_dir, "pv")):
+                if not d.is_dir():
+                    problems.append(
+                        f"{d}: no precomputed {what} for RendBEV (one file per sample_data "
+                        f"token); {how[what]}"
+                    )
+            if self.depth_dir.is_dir():
+                self.depth = DepthStore(self.depth_dir)
+                problems.append(missing_files(
+                    f"depth in {self.depth_dir}", [self.depth.path(t) for t in frames],
+                    how["depth"],
+                ))  # fmt: skip
+            if self.pv_dir.is_dir():
+                where = self.pv_dir / "classes.json"
+                classes, to_bev = read_class_map(where)
+                self._lut, self._pv_ok = multilabel_lut(classes, to_bev, PON_CLASSES, str(where))
+                problems.append(missing_files(
+                    f"PV labels in {self.pv_dir}", [self.pv_dir / f"{t}.png" for t in frames],
+                    how["pv"],
+                ))  # fmt: skip
+        require_all(problems)
+
+    def image_files(self) -> list[Path]:
+        """The images the samples read: reference frames, and targets with target_images."""
+        paths = {self.nusc.root / self.nusc.scenes[s][k].filename for s, k in self.index}
+        if self.with_targets and self.target_images:
+            paths |= {self.nusc.root / t.filename for t in self._target_frames()}
+        return sorted(paths)
 
     def targets_of(self, scene: str, k: int) -> list[int]:
         """The target frames (indices into the scene's frames) of reference frame ``k``:
