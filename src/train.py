@@ -8,6 +8,7 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from lightning.pytorch.utilities import rank_zero_only
 from omegaconf import DictConfig, OmegaConf
 
 from bevlab.cli import user_errors_in_one_line
@@ -23,7 +24,8 @@ def main(cfg: DictConfig) -> None:
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     check_same_run(cfg, run_dir / "config.yaml")
-    OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
+    if rank_zero_only.rank == 0:  # the other ranks of a DDP launch run the same command
+        OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
     train(cfg, run_dir)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import resource
 import tempfile
@@ -12,6 +13,7 @@ from pathlib import Path
 import lightning as L
 import torch
 from hydra.utils import instantiate
+from lightning.pytorch.utilities import rank_zero_only
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import DictConfig, OmegaConf, open_dict
 from rich.console import Console
@@ -304,7 +306,7 @@ def estimate_class_weights(
         elif not task.multilabel and getattr(term, "estimate_weights", False):
             term.set_counts(counts)
             out[name] = {"class_weights": term.weight.tolist()}
-    atomic_write_bytes(run_dir / "class_weights.json", json.dumps(out, indent=1).encode())
+    write_json(run_dir / "class_weights.json", out)
     return out
 
 
@@ -319,9 +321,11 @@ def evaluate(
     baselines = LabelFreeBaselines(bev_grid(cfg), C, ml, cfg.eval.unproj_coarse)
     with tempfile.TemporaryDirectory(prefix="bevlab-eval-") as tmp:
         out = Path(tmp) / "results.json"
-        evaluation = SplitEvaluation(task.model if task else None, baselines, C, ml, out, split)
+        # a copy: the predict loop moves its module to the devices and into eval mode
+        model = copy.deepcopy(task.model) if task else None
+        evaluation = SplitEvaluation(model, baselines, C, ml, out, split)
         run_predict(cfg, evaluation, dm.split_dataloader(split))
-        return read_results(out)
+        return read_results(evaluation)
 
 
 def flat_metrics(
@@ -363,6 +367,7 @@ def sequence_counts(res: dict[str, dict], names: list[str], model_prefix: str) -
     }
 
 
+@rank_zero_only
 def print_table(
     results: dict[str, dict], class_names: list[str], object_classes: list[str], title: str
 ) -> None:
@@ -378,7 +383,9 @@ def print_table(
     Console().print(table)
 
 
+@rank_zero_only
 def write_json(path: Path, data: dict) -> None:
+    """A run's JSON output (rank 0 alone: the other ranks of a DDP launch hold the same)."""
     atomic_write_bytes(path, json.dumps(data, indent=1, sort_keys=True).encode())
 
 
@@ -593,9 +600,17 @@ def eval_trainer(cfg: DictConfig) -> L.Trainer:
 def run_predict(cfg: DictConfig, module: L.LightningModule, loader) -> None:
     """``module``'s predict loop over ``loader`` on ``eval_trainer``: where evaluation
     modules accumulate and write their scores (their ``predict_step`` returns nothing)."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", "predict returned None")
-        eval_trainer(cfg).predict(module, dataloaders=loader, return_predictions=False)
+    before = torch.multiprocessing.get_sharing_strategy()
+    if "spawn" in str(cfg.trainer.get("strategy", "")):
+        # a spawned fit already shared the datasets' tensors by file descriptor; sharing
+        # them so again fails in the children ("unable to resize file"), by file does not
+        torch.multiprocessing.set_sharing_strategy("file_system")
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "predict returned None")
+            eval_trainer(cfg).predict(module, dataloaders=loader, return_predictions=False)
+    finally:
+        torch.multiprocessing.set_sharing_strategy(before)
 
 
 def fit(trainer: L.Trainer, task: L.LightningModule, dm: BEVDataModule, run_dir: Path) -> None:
@@ -742,8 +757,10 @@ def train_density(cfg: DictConfig, run_dir: Path, callbacks: list | None = None)
     with tempfile.TemporaryDirectory(prefix="bevlab-eval-") as tmp:
         task.predict_out = Path(tmp) / "depth.json"
         run_predict(cfg, task, dm.split_dataloader("val"))
-        depth = json.loads(task.predict_out.read_text())
-    task.predict_out = None
+        depth = task.predict_results
+        if depth is None:  # scored in spawned processes: rank 0 wrote them
+            depth = json.loads(task.predict_out.read_text())
+    task.predict_out = task.predict_results = None
     metrics = {
         **depth,
         **timer.summary(task),
@@ -764,7 +781,7 @@ def train_density(cfg: DictConfig, run_dir: Path, callbacks: list | None = None)
             for k in ("abs_rel", "rmse", "delta1")
         ]
     )
-    Console().print(table)
+    rank_zero_only(Console().print)(table)
     return metrics
 
 

@@ -61,7 +61,8 @@ class StepTimer(L.Callback):
 class Visualiser(L.Callback):
     """Every ``every_n_steps`` training steps, an image of the first sample: RGB, the BEV
     prediction, and (RendBEV) the rendered first target view next to its PV target.
-    Written to ``<run_dir>/vis/step_<step>.png`` and, with a WandbLogger, logged there."""
+    Written to ``<run_dir>/vis/step_<step>.png`` and, with a WandbLogger, logged there;
+    by rank 0 alone."""
 
     def __init__(self, run_dir: str, every_n_steps: int = 100):
         super().__init__()
@@ -70,7 +71,7 @@ class Visualiser(L.Callback):
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
         step = trainer.global_step
-        if self.every <= 0 or step % self.every or not batch["meta"]:
+        if self.every <= 0 or step % self.every or not batch["meta"] or not trainer.is_global_zero:
             return
         with torch.no_grad():
             bev = pl_module(batch)[:1]

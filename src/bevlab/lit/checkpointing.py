@@ -10,8 +10,8 @@
   ``DiskFullError`` naming the folder and the space the checkpoint needs. Checkpoints are
   read with ``weights_only=True`` (tensors and plain containers: a pickled payload put in
   place of ``last.ckpt`` is refused, not run).
-- ``SaveOnInterrupt``: on SIGTERM (Lightning stops at the next batch boundary and raises
-  ``SIGTERMException``) or Ctrl-C, save ``last.ckpt`` at the current step before exiting,
+- ``SaveOnInterrupt``: on SIGTERM (noted by its handler; every rank stops at the end of
+  the batch, raising ``SIGTERMException``) or Ctrl-C, save ``last.ckpt`` at the current step before exiting,
   so that rerunning the same command resumes there. Exit codes: SIGTERM 143 (128 + 15,
   raised by ``bevlab.run``), Ctrl-C 1 (Lightning's own exit).
 """
@@ -23,6 +23,8 @@ import os
 import pickle
 import random
 import shutil
+import signal
+import threading
 from pathlib import Path
 
 import lightning as L
@@ -133,20 +135,50 @@ class LastCheckpoint(L.Callback):
 
 
 class SaveOnInterrupt(L.Callback):
+    """Save ``last.ckpt`` on SIGTERM or Ctrl-C (module docstring). SIGTERM is taken by this
+    callback's own handler, which only notes it: at the end of each training batch the
+    ranks of a multi-process run agree (a max over ranks, one scalar) whether any received
+    it, and all stop at that step together. Lightning's handler broadcasts from inside the
+    signal handler, which deadlocks when the signal reaches a rank other than 0."""
+
     def __init__(self, path: Path):
         super().__init__()
         self.path = Path(path)
+        self.sigterm = False
+        self._before = None
+
+    def on_train_start(self, trainer: L.Trainer, pl_module) -> None:
+        self.sigterm = False
+        if threading.current_thread() is threading.main_thread():  # signals: main thread only
+            self._before = signal.signal(signal.SIGTERM, self._note_sigterm)
+
+    def _note_sigterm(self, signum, frame) -> None:
+        self.sigterm = True
+
+    def on_train_batch_end(self, trainer: L.Trainer, *args) -> None:
+        stop = self.sigterm
+        if trainer.world_size > 1:
+            flag = torch.tensor([float(stop)], device=trainer.strategy.root_device)
+            stop = bool(trainer.strategy.reduce(flag, reduce_op="max"))
+        if stop:
+            raise SIGTERMException()
+
+    def teardown(self, trainer: L.Trainer, pl_module, stage: str) -> None:
+        if self._before is not None:
+            signal.signal(signal.SIGTERM, self._before)
+            self._before = None
 
     def on_exception(self, trainer: L.Trainer, pl_module, exception: BaseException) -> None:
         if not isinstance(exception, (SIGTERMException, KeyboardInterrupt)):
             return  # a failure: keep the last good checkpoint, do not save this state
         what = "SIGTERM" if isinstance(exception, SIGTERMException) else "interrupt"
-        trainer.save_checkpoint(self.path, weights_only=False)
-        print(
-            f"{what} at step {trainer.global_step}: saved {self.path}; "
-            f"rerun the same command to resume",
-            flush=True,
-        )
+        trainer.save_checkpoint(self.path, weights_only=False)  # every rank: a collective
+        if trainer.is_global_zero:
+            print(
+                f"{what} at step {trainer.global_step}: saved {self.path}; "
+                f"rerun the same command to resume",
+                flush=True,
+            )
 
 
 def load_prefixed_weights(

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import lightning as L
+from lightning.pytorch.utilities import rank_zero_only
 
 from bevlab.data.encodings import atomic_write_bytes
 
@@ -119,5 +120,7 @@ class LearningCurve(L.Callback):
         }
         return out | ({"final": final} if final else {})
 
+    @rank_zero_only
     def write(self, final: dict | None = None) -> None:
+        """``curve.json`` (rank 0 alone: every rank holds the same, synchronised points)."""
         atomic_write_bytes(self.path, json.dumps(self.summary(final), indent=1).encode())

@@ -77,6 +77,7 @@ class DensityFieldTask(RandomStateInCheckpoint, L.LightningModule):
         self.val_photometric = MeanMetric()
         self.timing: dict[str, float] = {"forward": 0.0, "render_loss": 0.0, "n": 0}
         self.predict_out: Path | None = None  # where predict writes the split's depth errors
+        self.predict_results: dict | None = None  # and what it found, in this process
         self.skipped_samples: list[str] = []
 
     def render_depth(self, image: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
@@ -194,17 +195,18 @@ class DensityFieldTask(RandomStateInCheckpoint, L.LightningModule):
 
     def predict_step(self, batch: dict, batch_idx: int) -> None:
         """Evaluation of a split (``bevlab.run.train_density``): the rendered depth's errors
-        accumulated; ``on_predict_epoch_end`` writes them to ``predict_out`` (rank 0)."""
+        accumulated; ``on_predict_epoch_end`` keeps them in ``predict_results`` and writes
+        them to ``predict_out`` (rank 0), for a launcher whose processes were spawned."""
         self.skipped_samples.extend(batch["skipped"])
         if batch["meta"]:
             self.update_depth_metrics(self.render_depth(batch["image"], batch["K"]), batch)
 
     def on_predict_epoch_end(self) -> None:
-        metrics = self.depth_metrics()
+        self.predict_results = self.depth_metrics()  # summed across processes: every rank
         report_skipped(self.skipped_samples, "val evaluation")
         self.skipped_samples = []
         if self.trainer.is_global_zero and self.predict_out is not None:
-            atomic_write_bytes(self.predict_out, json.dumps(metrics).encode())
+            atomic_write_bytes(self.predict_out, json.dumps(self.predict_results).encode())
 
     def on_validation_epoch_end(self) -> None:
         for k, v in self.depth_metrics().items():

@@ -3,12 +3,13 @@ baselines on the same batches, in the Trainer's predict loop, so on its devices,
 precision and across its processes.
 
 ``SplitEvaluation`` accumulates, per method, TP / FP / FN over the split (``MaskedIoU``,
-summed across processes by torchmetrics) and per sequence (``SequenceCounts``, gathered to
-rank 0). Predict is the loop whose distributed sampler shards the split without repeating
-samples (the test loop's pads shards with duplicates, which would count them twice). Rank 0
-writes the results to ``out`` as JSON, which ``read_results`` turns back into
-``{method: {"iou", "miou", "miou_present", "sequences"}}``: a file, so that the results
-reach the launching process under every strategy, spawned processes included.
+summed across processes by torchmetrics) and per sequence (``SequenceCounts``, gathered
+from every process). Predict is the loop whose distributed sampler shards the split
+without repeating samples (the test loop's pads shards with duplicates, which would count
+them twice). Every scoring process holds the results (``results``) and rank 0 also writes
+them to ``out`` as JSON, so that they reach the launching process under every strategy,
+spawned processes included; ``read_results`` turns either into
+``{method: {"iou", "miou", "miou_present", "sequences"}}``.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ class SplitEvaluation(L.LightningModule):
         self.meters = nn.ModuleDict({k: MaskedIoU(num_classes, multilabel) for k in names})
         self.per_sequence = {k: SequenceCounts() for k in names}
         self.skipped: list[str] = []
+        self.results: dict | None = None  # what ``out`` holds, in the processes that scored
 
     def predict_step(self, batch: dict, batch_idx: int) -> None:
         self.skipped.extend(batch["skipped"])
@@ -72,10 +74,7 @@ class SplitEvaluation(L.LightningModule):
         per_sequence = {k: SequenceCounts.merged([p[0][k] for p in parts]) for k in self.meters}
         seen = [k for k, s in per_sequence.items() if s.samples]  # the same on every rank
         results = {k: self.meters[k].compute() for k in seen}  # a collective: every rank
-        if not self.trainer.is_global_zero:
-            return
-        report_skipped([m for p in parts for m in p[1]], f"{self.split} evaluation")
-        out = {
+        self.results = {
             k: {
                 "iou": r["iou"].tolist(),
                 "miou": float(r["miou"]),
@@ -84,13 +83,18 @@ class SplitEvaluation(L.LightningModule):
             }
             for k, r in results.items()
         }
-        atomic_write_bytes(self.out, json.dumps(out).encode())
+        if self.trainer.is_global_zero:
+            report_skipped([m for p in parts for m in p[1]], f"{self.split} evaluation")
+            atomic_write_bytes(self.out, json.dumps(self.results).encode())
 
 
-def read_results(path: Path) -> dict[str, dict]:
-    """What ``SplitEvaluation`` wrote: per method ``iou`` (C,) float64, ``miou``,
-    ``miou_present`` (0-d tensors) and ``sequences`` (``SequenceCounts``)."""
-    data = json.loads(Path(path).read_text())
+def read_results(evaluation: SplitEvaluation) -> dict[str, dict]:
+    """What ``evaluation`` scored (in this process, or written to its ``out`` by spawned
+    ones): per method ``iou`` (C,) float64, ``miou``, ``miou_present`` (0-d tensors) and
+    ``sequences`` (``SequenceCounts``)."""
+    data = evaluation.results
+    if data is None:
+        data = json.loads(evaluation.out.read_text())
     return {
         k: {
             "iou": torch.tensor(r["iou"], dtype=torch.float64),
