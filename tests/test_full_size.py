@@ -36,6 +36,7 @@ def _available_mib() -> float:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)
 @pytest.mark.parametrize("dataset", ["nuscenes", "kitti360"])
 @pytest.mark.parametrize("model", MODELS)
 def test_every_model_trains_and_evaluates_at_the_thesis_sizes(tmp_path, roots, dataset, model):

@@ -38,6 +38,8 @@ pv_to_bev:                       # s4c: Cityscapes class -> BEV class (SkyEye's 
   car: car
   truck: truck
   bus: truck
+voxel_resolution: 0.5952380952380952  # the SkyEye-style model's voxels: SkyEye's 8 x 8
+                                 # label cells (88 x 96 voxels), upsampled to the grid
 grid:                            # SkyEye: 704 forward x 768 lateral cells
   x: [0.0, 52.38095238095238]
   y: [28.571428571428573, -28.571428571428573]

@@ -21,6 +21,7 @@ view_transformer:
   depth_range: null           # [near, far] metres; null: from the BEV grid
   conv3d_layers: 2
   frame: gravity              # gravity | camera
+  voxel_resolution: ${oc.select:dataset.voxel_resolution,null}  # m; null: the BEV cell
 decoder:
   _target_: bevlab.models.decoders.ResidualDecoder
   _partial_: true

@@ -159,3 +159,18 @@ def test_gravity_learned_liftings_keep_ground_at_zero_for_pitched_camera():
     seen = w["gravity"] > 0  # near cells: far rows of pixels are many depth bins apart
     assert seen.float().mean() > 0.1
     assert w["camera"][seen].mean() < 0.5 * w["gravity"][seen].mean()
+
+
+def test_skyeye_lifting_on_coarser_voxels_upsamples_to_the_grid():
+    """SkyEye's voxels are 8 x 8 of its label cells: the volume is built at that size and
+    its BEV upsampled to the grid; voxels no larger than a cell change nothing."""
+    grid = BEVGrid(x=(0.0, 8.0), y=(4.0, -4.0), resolution=0.5)
+    coarse = DepthWeightedLifting(grid, 8, channels=4, z_bins=2, voxel_resolution=2.0)
+    fine = DepthWeightedLifting(grid, 8, channels=4, z_bins=2, voxel_resolution=0.4)
+    assert coarse.grid.shape == (4, 4) and fine.grid.shape == grid.shape == (16, 16)
+    K = intrinsics_from_hfov(90.0, 32, 16)[None]
+    T = CameraMount(height=1.5).T_bev_cam()[None]
+    out = coarse(torch.rand(1, 8, 4, 8), K, T, (16, 32))
+    assert out.shape == (1, 4, 16, 16)
+    with pytest.raises(ValueError, match="voxel_resolution=1.5: the BEV grid"):
+        DepthWeightedLifting(grid, 8, voxel_resolution=1.5)

@@ -6,8 +6,12 @@ small head predicts a softmax over ``depth_bins`` z-depth bins (uniform in metre
 the image; its feature is the reduced feature at its pixel times D * p(its depth bin at
 that pixel) (D * p = 1 for a uniform distribution), read with one 4-D ``grid_sample`` of
 the features and one 5-D ``grid_sample`` of the single-channel depth volume. The voxel
-volume (B, channels, Z, Hb, Wb) is refined by 3D convolutions and averaged over height
--> (B, channels, Hb, Wb). Plain BatchNorm replaces SkyEye's InPlaceABN (CUDA-only).
+volume (B, channels, Z, Hb / s, Wb / s) is refined by 3D convolutions, averaged over height
+and, with voxels s > 1 times the BEV cell (``voxel_resolution``: s = its ratio to the
+grid's resolution, rounded), upsampled bilinearly -> (B, channels, Hb, Wb): SkyEye builds
+its voxel grid at 1/8 of its BEV resolution (0.595 m voxels for 25/336 m cells), which at
+KITTI-360's 704 x 768 grid is what makes its 3D convolutions fit (s = 1 there needed more
+than 23 GB at batch 1 on the CPU). Plain BatchNorm replaces SkyEye's InPlaceABN (CUDA-only).
 The depth distribution is learned only through the BEV output (implicit, as in SkyEye).
 """
 
@@ -45,8 +49,20 @@ class DepthWeightedLifting(nn.Module):
         depth_range=None,
         conv3d_layers: int = 2,
         frame: str = "gravity",
+        voxel_resolution: float | None = None,
     ):
         super().__init__()
+        self.out_hw = grid.shape
+        stride = max(1, round((voxel_resolution or 0.0) / grid.resolution))
+        if stride > 1:
+            try:
+                grid = BEVGrid(grid.x, grid.y, grid.resolution * stride, grid.z)
+            except ValueError as e:
+                raise ValueError(
+                    f"model.view_transformer.voxel_resolution={voxel_resolution}: the BEV "
+                    f"grid {self.out_hw} is not a whole number of {stride} x {stride}-cell "
+                    f"voxels ({e})"
+                ) from None
         self.grid, self.z_bins, self.frame = grid, z_bins, check_frame(frame)
         self.depth_bins, self.depth_range = depth_bins, depth_range_of(grid, depth_range)
         self.reduce = conv_bn_relu(in_channels, channels, 1)
@@ -77,4 +93,7 @@ class DepthWeightedLifting(nn.Module):
         vol = self.sample(
             self.reduce(feats), self.depth_distribution(feats), K, T_bev_cam, image_hw
         )
-        return self.refine(vol).mean(2)
+        bev = self.refine(vol).mean(2)
+        if bev.shape[-2:] != self.out_hw:
+            bev = F.interpolate(bev, size=self.out_hw, mode="bilinear", align_corners=False)
+        return bev
