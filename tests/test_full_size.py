@@ -3,7 +3,9 @@ val batches at ``profile=full`` on the real-dataset fixtures, nuScenes (896 x 44
 PON's 196 x 200 grid) and KITTI-360 (1408 x 384 px into SkyEye's 704 x 768 grid), each in
 its own process, so that a shape or memory error shows here and not on a rented GPU.
 Batch size 1 (the figures scale with it); the peak resident memory of each run is
-printed (``pytest -s``) and must leave the machine room."""
+printed (``pytest -s``) and must leave the machine room. On a 2-core AVX2 CPU the
+KITTI-360 Simple-BEV case takes more than 25 minutes (oneDNN's reference kernel for one
+convolution's weight gradient at 704 x 768); the others take under 2 minutes each."""
 
 import json
 import os
