@@ -532,6 +532,19 @@ def learning_curve(cfg: DictConfig, run_dir: Path) -> LearningCurve | None:
     )
 
 
+def placement(cfg: DictConfig) -> dict:
+    """Where and how a job's Trainers run: accelerator, devices, nodes, strategy, precision
+    (``trainer.*``), the same for fitting and evaluation."""
+    t = cfg.trainer
+    return {
+        "accelerator": t.accelerator,
+        "devices": t.devices,
+        "num_nodes": t.get("num_nodes", 1),
+        "strategy": t.get("strategy", "auto"),
+        "precision": t.precision,
+    }
+
+
 def make_trainer(
     cfg: DictConfig,
     run_dir: Path,
@@ -557,11 +570,7 @@ def make_trainer(
         callbacks.append(L.pytorch.callbacks.RichProgressBar())
     logger = instantiate(cfg.logger, save_dir=str(run_dir)) if cfg.logger.get("_target_") else False
     return L.Trainer(
-        accelerator=cfg.trainer.accelerator,
-        devices=cfg.trainer.devices,
-        num_nodes=cfg.trainer.get("num_nodes", 1),
-        strategy=cfg.trainer.get("strategy", "auto"),
-        precision=cfg.trainer.precision,
+        **placement(cfg),
         max_steps=cfg.trainer.max_steps,
         val_check_interval=curve.every if curve else None,
         check_val_every_n_epoch=None,
@@ -583,11 +592,7 @@ def eval_trainer(cfg: DictConfig) -> L.Trainer:
     """The Trainer that scores evaluation splits: the job's accelerator, devices, strategy
     and precision; no logger, checkpoint or callback but the progress bar."""
     return L.Trainer(
-        accelerator=cfg.trainer.accelerator,
-        devices=cfg.trainer.devices,
-        num_nodes=cfg.trainer.get("num_nodes", 1),
-        strategy=cfg.trainer.get("strategy", "auto"),
-        precision=cfg.trainer.precision,
+        **placement(cfg),
         logger=False,
         callbacks=[L.pytorch.callbacks.RichProgressBar()] if cfg.trainer.progress_bar else [],
         enable_progress_bar=cfg.trainer.progress_bar,
