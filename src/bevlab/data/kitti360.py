@@ -285,6 +285,7 @@ class Kitti360Sequences(ReferenceFrames):
         return sorted(paths)
 
     def _ref_frame(self, ref: tuple[str, int]) -> tuple[str, int]:
+        """(seq, KITTI-360 frame number) of an index entry (seq, position in frames)."""
         seq, k = ref
         return seq, self.frames[seq][k]
 
@@ -332,8 +333,7 @@ class Kitti360Sequences(ReferenceFrames):
         return multiclass_lut(classes, to_bev, self.class_names, str(self.pv_dir / "classes.json"))
 
     def sample_id(self, ref: tuple[str, int]) -> str:
-        seq, k = ref
-        return frame_id(seq, self.frames[seq][k])
+        return frame_id(*self._ref_frame(ref))
 
     def _image(self, seq: str, frame: int) -> torch.Tensor:
         rgb = read_rgb(image_path(self.kitti.root, seq, frame), self.size)

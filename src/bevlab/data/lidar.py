@@ -18,10 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from bevlab.data.nuscenes import read_table
-from bevlab.geometry import from_quaternion
+from bevlab.data.nuscenes import read_table, record_pose
 
 MIN_DEPTH = 1.0  # m
 
@@ -37,13 +35,6 @@ def read_lidar(path: Path) -> np.ndarray:
             f"{path}: {raw.size} floats, not a multiple of 5 (x, y, z, intensity, ring)"
         )
     return raw.reshape(-1, 5)[:, :3].astype(np.float64)
-
-
-def pose(record: dict) -> np.ndarray:
-    """T (4, 4) float64 of a record's rotation (w, x, y, z) and translation (global metres:
-    float64, as they are km from the map origin)."""
-    q, t = (torch.tensor(record[k], dtype=torch.float64) for k in ("rotation", "translation"))
-    return from_quaternion(q, t).numpy()
 
 
 def apply(T: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -78,7 +69,10 @@ def lidar_frames(root: Path, version: str, channel: str = "CAM_FRONT") -> list[L
         return sensor[calib[sd["calibrated_sensor_token"]]["sensor_token"]]
 
     def to_global(sd: dict) -> np.ndarray:
-        return pose(ego[sd["ego_pose_token"]]) @ pose(calib[sd["calibrated_sensor_token"]])
+        return (
+            record_pose(ego[sd["ego_pose_token"]])
+            @ record_pose(calib[sd["calibrated_sensor_token"]])
+        ).numpy()
 
     sweeps: dict[str, list[dict]] = {}
     for sd in t["sample_data"]:

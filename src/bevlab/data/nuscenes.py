@@ -104,6 +104,14 @@ def read_table(root: Path, version: str, name: str) -> list[dict]:
         raise ValueError(f"{path}: unreadable nuScenes table ({e})") from None
 
 
+def record_pose(record: dict) -> torch.Tensor:
+    """T (4, 4) float64 of a calibrated_sensor, ego_pose or sample_annotation record: its
+    rotation (w, x, y, z) and translation (global metres: float64, as they are km from the
+    map origin; float32 keeps ~0.25 mm there)."""
+    q, t = (torch.tensor(record[k], dtype=torch.float64) for k in ("rotation", "translation"))
+    return from_quaternion(q, t)
+
+
 @dataclass
 class Frame:
     token: str
@@ -147,13 +155,7 @@ class NuScenesIndex:
     @staticmethod
     def _frame(sd: dict, calib: dict, ego: dict) -> Frame:
         c, e = calib[sd["calibrated_sensor_token"]], ego[sd["ego_pose_token"]]
-        f64 = {"dtype": torch.float64}  # global coordinates are km: float32 keeps ~0.25 mm
-        T_ego_cam = from_quaternion(
-            torch.tensor(c["rotation"], **f64), torch.tensor(c["translation"], **f64)
-        )
-        T_world_ego = from_quaternion(
-            torch.tensor(e["rotation"], **f64), torch.tensor(e["translation"], **f64)
-        )
+        T_ego_cam, T_world_ego = record_pose(c), record_pose(e)
         return Frame(
             sd["token"],
             sd["filename"],

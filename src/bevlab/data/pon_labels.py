@@ -47,8 +47,15 @@ from shapely import affinity
 from shapely.geometry import Polygon, box
 
 from bevlab.data.encodings import encode_multilabel
-from bevlab.data.lidar import apply, pose, read_lidar
-from bevlab.data.nuscenes import PON_CLASSES, PON_EXTENTS, PON_GRID, PON_RESOLUTION, read_table
+from bevlab.data.lidar import apply, read_lidar
+from bevlab.data.nuscenes import (
+    PON_CLASSES,
+    PON_EXTENTS,
+    PON_GRID,
+    PON_RESOLUTION,
+    read_table,
+    record_pose,
+)
 
 _X1, _Z1, _X2, _Z2 = PON_EXTENTS
 FILLS = ("convex", "poly")  # cv2.fillConvexPoly (PON's released code) | cv2.fillPoly
@@ -124,7 +131,7 @@ def bottom_corners(ann: dict) -> np.ndarray:
     width, length, h = ann["size"]
     x, y = length, width
     local = np.array([[x, -y, -h], [x, y, -h], [-x, y, -h], [-x, -y, -h]], dtype=np.float64) / 2
-    T = pose(ann)
+    T = record_pose(ann).numpy()
     return local @ T[:3, :3].T + T[:3, 3]
 
 
@@ -165,10 +172,11 @@ def label_jobs(root: Path, version: str) -> list[LabelJob]:
                 f"{root / version / 'sample_data.json'}: sample {sample} has no LIDAR_TOP keyframe"
             )
         c = calib[sd["calibrated_sensor_token"]]
-        T_global_cam = pose(ego[sd["ego_pose_token"]]) @ pose(c)
-        T_global_lidar = pose(ego[lidar["ego_pose_token"]]) @ pose(
-            calib[lidar["calibrated_sensor_token"]]
-        )
+        T_global_cam = (record_pose(ego[sd["ego_pose_token"]]) @ record_pose(c)).numpy()
+        T_global_lidar = (
+            record_pose(ego[lidar["ego_pose_token"]])
+            @ record_pose(calib[lidar["calibrated_sensor_token"]])
+        ).numpy()
         K = c["camera_intrinsic"]
         boxes = [
             (DETECTION.get(cat_of[a["instance_token"]]), bottom_corners(a))
