@@ -56,10 +56,10 @@ def test_kept_memory_is_reused_without_page_faults():
 
 
 def test_peak_memory_is_the_runs_own_not_its_parents():
-    from bevlab.run import peak_memory
+    from bevlab.jobs import peak_memory
 
     held = torch.ones(512 * 2**18)  # this process holds 512 MiB, touched
-    code = "from bevlab.run import peak_memory; print(peak_memory()['peak_rss_mib'])"
+    code = "from bevlab.jobs import peak_memory; print(peak_memory()['peak_rss_mib'])"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert float(out.stdout) < peak_memory()["peak_rss_mib"] - 400
     del held

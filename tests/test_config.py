@@ -1,12 +1,24 @@
 import pytest
 from omegaconf import OmegaConf
 
-from bevlab.config import check_same_run, overrides_hash
+from bevlab.config import check_same_run, config_hash, register_resolvers
 
 
-def test_overrides_hash_is_stable_and_names_the_default_run():
-    assert overrides_hash("") == "default"
-    assert overrides_hash("a=1,b=2") == overrides_hash("a=1,b=2") != overrides_hash("a=1,b=3")
+def test_the_run_key_names_the_run_directory_however_the_command_is_spelt():
+    from hydra import compose, initialize_config_module
+
+    from bevlab.sweep.trial import compose_train
+
+    register_resolvers()
+    with initialize_config_module("bevlab.conf", version_base="1.3"):
+        dirs = [
+            compose("train", overrides=o, return_hydra_config=True).hydra.run.dir
+            for o in (["profile=smoke"], ["profile=smoke", "ablation/pose_noise=none"],
+                      ["profile=smoke", "trainer.progress_bar=true"], ["profile=smoke", "seed=1"])
+        ]  # fmt: skip
+    # the same job (a default spelt out, a speed-only key): one directory, the sweeps' key
+    assert dirs[0] == dirs[1] == dirs[2] != dirs[3]
+    assert dirs[0].endswith(f"/train/rendbev/{config_hash(compose_train(['profile=smoke']))}")
 
 
 def test_resuming_a_run_of_another_config_is_refused(tmp_path):
@@ -35,7 +47,7 @@ def test_real_datasets_read_the_depth_of_the_ablations_model():
 
 def test_a_compiled_network_is_the_same_run_with_the_same_checkpoint_keys():
     from bevlab.config import config_hash
-    from bevlab.run import build_model
+    from bevlab.jobs import build_model
     from bevlab.sweep.trial import compose_train
 
     eager_cfg = compose_train(["profile=smoke"])
@@ -52,7 +64,7 @@ def test_a_compiled_network_is_the_same_run_with_the_same_checkpoint_keys():
 
 def test_compiled_loss_terms_are_the_same_run():
     from bevlab.config import config_hash
-    from bevlab.run import build_task
+    from bevlab.jobs import build_task
     from bevlab.sweep.trial import compose_train
 
     assert compose_train(["profile=quick"]).loss.compile is True
@@ -64,21 +76,3 @@ def test_compiled_loss_terms_are_the_same_run():
     assert all(t._compiled_call_impl is not None for t in compiled.loss_terms.values())
     assert all(t._compiled_call_impl is None for t in eager.loss_terms.values())
     assert list(compiled.state_dict()) == list(eager.state_dict())
-
-
-def test_keys_left_out_of_the_run_directory_are_left_out_of_its_hash():
-    """Hydra's ``exclude_keys`` (the run directory) and ``config.VOLATILE`` (the config hash
-    and the resume check) must agree: a key in only one of them either moves a run to a new
-    directory when it is switched, or stops its resumption as 'another configuration'."""
-    from hydra import compose, initialize_config_dir
-
-    from bevlab.config import CONF_DIR, VOLATILE, register_resolvers
-
-    register_resolvers()
-    with initialize_config_dir(version_base="1.3", config_dir=str(CONF_DIR)):
-        cfg = compose("train", return_hydra_config=True)
-    excluded = set(cfg.hydra.job.config.override_dirname.exclude_keys)
-    assert all(any(k == v or k.startswith(v + ".") for v in VOLATILE) for k in excluded)
-    # paths: only those that hold outputs and caches name no run (a data root does)
-    assert {v for v in VOLATILE if v != "paths"} <= excluded
-    assert {"paths.output_dir", "paths.cache_dir"} <= excluded

@@ -8,8 +8,8 @@ device cannot compute); it runs on a GPU in ``make test-gpu`` (``tests/gpu``).""
 import pytest
 import torch
 
+from bevlab.jobs import build_datamodule, build_task
 from bevlab.metrics import MaskedIoU
-from bevlab.run import build_datamodule, build_task
 from tests.helpers import smoke_config
 
 

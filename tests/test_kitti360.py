@@ -78,9 +78,9 @@ def test_the_official_tools_read_the_fixture(kitti_root):
     assert ids == Kitti360Index(kitti_root, kitti_root / "KITTI-360-BEV").cat
 
 
-def test_frames_without_pose_are_counted_and_left_out(kitti_root, capsys):
+def test_frames_without_pose_are_counted_and_left_out(kitti_root, caplog):
     ds = _ds(kitti_root, with_targets=False)
-    assert len(ds) == 7 and "1 of 8 samples have no pose" in capsys.readouterr().out
+    assert len(ds) == 7 and "1 of 8 samples have no pose" in caplog.text
     assert [ds.sample_id(r)[-2:] for r in ds.index[2:4]] == ["02", "04"]  # frame 3 skipped
 
 
@@ -147,7 +147,7 @@ def test_bev_mask_is_transposed_to_bevlab_grid(kitti_root):
 
 def test_label_fraction_reads_skyeye_files(kitti_root):
     dm = Kitti360DataModule(
-        str(kitti_root), None, FULL, list(SKYEYE_CLASSES), size=(44, 16), pv_to_bev=TO_BEV,
+        str(kitti_root), None, list(SKYEYE_CLASSES), grid=FULL, size=(44, 16), pv_to_bev=TO_BEV,
         fraction_rule="skyeye", mode="supervised", label_fraction=0.10, batch_size=2, num_workers=0,
     )  # fmt: skip
     dm.setup("fit")
@@ -211,6 +211,7 @@ def test_missing_parts_are_named(kitti_root, tmp_path):
         _ds(kitti_root, pv_to_bev={"road": "lane"})
 
 
+@pytest.mark.slow  # every KITTI-360 recipe runs so in tests/test_real_experiments.py (slow)
 def test_recipe_runs_end_to_end_on_the_fixture(kitti_root, tmp_path):
     cmd = [
         sys.executable,

@@ -182,7 +182,7 @@ def test_grid_other_than_pons_label_grid_is_refused(nusc_root):
     from bevlab.data.nuscenes import PON_GRID
     from bevlab.geometry import BEVGrid
 
-    cfg = OmegaConf.load(ROOT / "conf" / "dataset" / "nuscenes.yaml").grid
+    cfg = OmegaConf.load(ROOT / "src" / "bevlab" / "conf" / "dataset" / "nuscenes.yaml").grid
     assert BEVGrid(cfg.x, cfg.y, cfg.resolution, cfg.z) == PON_GRID
     with pytest.raises(ValueError, match=r"dataset.grid: PON's labels are x \[0.875, 49.875\]"):
         NuScenesDataModule(str(nusc_root), "v1.0-mini", grid=BEVGrid((1, 50), (25, -25), 0.25))
@@ -224,7 +224,7 @@ def test_recipe_runs_end_to_end_on_the_fixture(nusc_root, tmp_path):
 def test_density_field_trains_on_the_fixture(nusc_root, tmp_path):
     """The density field's self-supervision reads nuScenes like the synthetic world: target
     images of t-1 and t+1 beside each keyframe, depth of the reference frame for its error."""
-    from bevlab.run import train
+    from bevlab.jobs import train
     from tests.helpers import smoke_config
 
     cfg = smoke_config(

@@ -14,10 +14,10 @@ import torch
 from shapely import affinity, geometry
 from shapely.strtree import STRtree
 
-from bevlab.data.encodings import decode_multilabel, read_png
 from bevlab.data.nuscenes import PON_CLASSES
 from bevlab.data.pon_labels import PON_GRID, load_map_layers
 from bevlab.data.prepare import main
+from bevlab.formats.encodings import decode_multilabel, read_png
 from tests.fixtures import nuscenes as fx
 from tests.helpers import refused
 

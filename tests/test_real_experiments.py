@@ -1,6 +1,6 @@
 """Every recipe on the real dataset it names, read from tiny fixtures in the native formats
 (nuScenes, KITTI-360) and from the world's VS-Sim export: each runs end to end on the
-smoke profile (slow: ``make test-all``; one recipe per dataset runs in ``make test``)."""
+smoke profile (slow: ``make test-all``; nuScenes' 5 % recipe also runs in ``make test``)."""
 
 import shutil
 from pathlib import Path
@@ -9,13 +9,13 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from bevlab.run import train
+from bevlab.jobs import train
 from bevlab.world.export_vssim import export
 from tests.fixtures.kitti360 import write_kitti360
 from tests.fixtures.nuscenes import write_nuscenes
 from tests.helpers import smoke_config
 
-CONF = str(Path(__file__).resolve().parents[1] / "conf")
+CONF = str(Path(__file__).resolve().parents[1] / "src" / "bevlab" / "conf")
 R = 25 / 336  # SkyEye's mask cells; the fixture runs on 8 x coarser cells
 VSSIM_VIEWS = [f"vssim_{v}" for v in ("default", "bottom", "top_left", "roll_p5", "pitch_m10",
                                       "pitch_m5", "pitch_p5", "pitch_p10")]  # fmt: skip

@@ -9,9 +9,9 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from bevlab.data import carla
 from bevlab.data.synthetic import SyntheticSequences, TargetConfig
 from bevlab.data.vssim import VSSimSequences, tag_lut
+from bevlab.formats import carla
 from bevlab.geometry import BEVGrid
 from bevlab.geometry.rig import t_bev_cam_from_mount
 from bevlab.world.export_vssim import export
@@ -143,7 +143,7 @@ def test_unknown_viewpoint_and_misaligned_grid_are_named(exported):
 
 
 def test_vssim_recipe_trains_on_the_exported_layout(exported):
-    from bevlab.run import train
+    from bevlab.jobs import train
 
     tmp, _, _ = exported
     run = tmp / "run"

@@ -14,7 +14,7 @@ run (these machines are noisy). Figures so far:
       backbones and widths), each in a fresh process so that peaks do not mix.
     * the training step of the default job (RendBEV, quick profile) split into data wait,
       forward, render+loss and backward+optimiser; dataloader samples/s from the on-disk
-      cache; peak resident memory of a short default ``src/train.py`` in its own process;
+      cache; peak resident memory of a short default ``bevlab-train`` in its own process;
     * scaling of render+loss (forward + backward) with target frames (1, 3, 8) and image
       size (1x, 4x pixels), and of volumetric rendering with samples per ray (16, 32, 64):
       each as the cost per unit of work at the largest setting over the smallest (1.0 is
@@ -54,7 +54,7 @@ import torch
 import torch.nn.functional as F
 
 from bevlab.allocator import keep_freed_memory, release_freed_memory
-from bevlab.data.encodings import atomic_write_bytes
+from bevlab.formats.encodings import atomic_write_bytes
 from bevlab.geometry import BEVGrid, CameraMount, intrinsics_from_hfov
 
 
@@ -161,7 +161,7 @@ def bench_lifting(device: str, sync) -> dict:
 
 def quick_render_sizes() -> tuple:
     """(grid, classes C, batch B, target H, W) of the default job at the quick profile."""
-    from bevlab.run import bev_grid
+    from bevlab.jobs import bev_grid
     from bevlab.sweep.trial import compose_train
 
     cfg = compose_train(["profile=quick"])
@@ -232,8 +232,8 @@ def bench_training_step(device: str, steps: int = 30) -> dict:
 
     import lightning as L
 
+    from bevlab.jobs import build_datamodule, build_task, estimate_class_weights
     from bevlab.lit.callbacks import StepTimer
-    from bevlab.run import build_datamodule, build_task, estimate_class_weights
     from bevlab.sweep.trial import compose_train
 
     cfg = compose_train(["profile=quick", f"trainer.max_steps={steps}"])
@@ -288,7 +288,7 @@ def bench_volumetric_step(device: str, sync) -> dict:
 
     from hydra.utils import instantiate
 
-    from bevlab.run import build_datamodule, build_task
+    from bevlab.jobs import build_datamodule, build_task
     from bevlab.sweep.trial import compose_train
 
     base = ["profile=quick", "+experiment=kitti360_rendbev", "dataset=synthetic_kitti360"]
@@ -341,7 +341,7 @@ def bench_step_options(device: str, sync, repeats: int = 5) -> dict:
     ``trainer.precision=bf16-mixed`` runs) and with the network compiled too
     (``model.compile=true``), timed interleaved so that the ratios share the machine's
     state; each variant's first step (compilation included) is reported apart."""
-    from bevlab.run import build_datamodule, build_task
+    from bevlab.jobs import build_datamodule, build_task
     from bevlab.sweep.trial import compose_train
 
     cfg = compose_train(["profile=quick"])
@@ -396,7 +396,7 @@ def bench_step_options(device: str, sync, repeats: int = 5) -> dict:
 
 def cached_batch(cfg, device: str) -> dict:
     """The first training batch of ``cfg``'s datamodule, on ``device``."""
-    from bevlab.run import build_datamodule
+    from bevlab.jobs import build_datamodule
 
     dm = build_datamodule(cfg, "rendbev")
     dm.prepare_data()
@@ -420,7 +420,7 @@ def bench_utilisation(device: str, sync, rounds: int = 5) -> dict:
     trained by default and for bf16 autocast and channels-last memory, each alone and
     together; variants are timed interleaved, round by round, so their ratios share the
     machine's state."""
-    from bevlab.run import build_task
+    from bevlab.jobs import build_task
     from bevlab.sweep.trial import compose_train
     from bevlab.utilisation import (
         PHASES,
@@ -490,7 +490,7 @@ def bench_utilisation(device: str, sync, rounds: int = 5) -> dict:
 def step_time(device: str, threads: int, steps: int = 4) -> float:
     """Median seconds of the default job's fp32 training step on ``threads`` threads (one
     cached batch); run alone in its process (``--step-time THREADS``)."""
-    from bevlab.run import build_task
+    from bevlab.jobs import build_task
     from bevlab.sweep.trial import compose_train
     from bevlab.utilisation import PHASES, step_phases
 
@@ -560,29 +560,27 @@ def step_figures(device: str, sync) -> dict:
 
 
 def bench_train_memory(steps: int = 30) -> dict:
-    """Peak resident memory (MiB) of ``python src/train.py trainer.max_steps=<steps>`` (the
+    """Peak resident memory (MiB) of ``bevlab-train trainer.max_steps=<steps>`` (the
     default job, quick profile) in its own process, with its evaluation, as its
     metrics.json reports it (``run.peak_memory``: the child's own high-water mark; the
     ``ru_maxrss`` that ``wait4`` gives would count this process' memory at the fork)."""
     import tempfile
 
-    from bevlab.config import CONF_DIR
-
     with tempfile.TemporaryDirectory() as tmp:
         p = subprocess.Popen(
             [
                 sys.executable,
-                str(CONF_DIR.parent / "src" / "train.py"),
+                "-m",
+                "bevlab.cli.train",
                 f"trainer.max_steps={steps}",
                 "trainer.progress_bar=false",
                 f"hydra.run.dir={tmp}/run",
             ],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
-            cwd=CONF_DIR.parent,
         )
         if p.wait():
-            raise RuntimeError(f"benchmark of src/train.py: {p.stderr.read().decode()[-2000:]}")
+            raise RuntimeError(f"benchmark of bevlab-train: {p.stderr.read().decode()[-2000:]}")
         peak = json.loads((Path(tmp) / "run" / "metrics.json").read_text())["peak_rss_mib"]
     return {"train/peak_rss_mib": peak, "train/target_peak_rss_mib": 4096}
 
@@ -641,7 +639,7 @@ def bench_one_model(name: str, size: str, device: str) -> dict:
     alone in its process (``--one-model name:size``). On CPU the memory is the highest
     rise of the resident set during the first inference (activations and workspace;
     ``peak_rss_rise``); on CUDA the peak allocated then (weights included)."""
-    from bevlab.run import build_model
+    from bevlab.jobs import build_model
     from bevlab.sweep.trial import compose_train
 
     cfg = compose_train([f"model={name}", *SIZES[size]])
@@ -843,7 +841,7 @@ def main(argv=None) -> None:
         f"| render+loss / step | {res['step/render_loss_share']:.1%} | <= 10 % |",
         f"| forward / backward+optimiser | {res['step/forward_s']:.3f} / {res['step/backward_optimizer_s']:.3f} s | |",
         f"| dataloader samples/s (cached, {res['data/num_workers']} worker) | {res['data/samples_per_s']:.0f} | |",
-        f"| peak RSS of src/train.py (30 steps) | {res['train/peak_rss_mib']:.0f} MiB | <= 4096 MiB |",
+        f"| peak RSS of bevlab-train (30 steps) | {res['train/peak_rss_mib']:.0f} MiB | <= 4096 MiB |",
         f"| render+loss, 8 vs 1 target frames, per frame | {res['scaling/frames_vs_linear']:.2f}x linear ({res['scaling/frames_slope_s_per_frame'] * 1000:.1f} ms/frame) | <= 1.2 |",
         f"| render+loss, 4x pixels, per pixel | {res['scaling/pixels_vs_linear']:.2f}x linear | <= 1.2 |",
         f"| volumetric, 64 vs 16 samples, per sample | {res['scaling/volumetric_vs_linear']:.2f}x linear ({res['scaling/volumetric_slope_s_per_sample'] * 1000:.1f} ms/sample) | <= 1.2 |",

@@ -1,4 +1,5 @@
-"""Config helpers: OmegaConf resolvers used by conf/ and the run-directory check."""
+"""Config helpers: OmegaConf resolvers used by ``bevlab/conf``, the run key and the
+run-directory check."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-# the Hydra config tree of the repository (the package is installed in editable mode)
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+# bevlab's Hydra config tree, inside the package (Hydra's pkg://bevlab.conf)
+CONF_DIR = Path(__file__).resolve().parent / "conf"
 
 # keys that may differ between a run and its resumption (they do not change results;
 # a compiled forward or loss computes what the eager one does, up to float rounding)
@@ -34,14 +35,22 @@ def compose_config(name: str, overrides) -> DictConfig:
         return compose(name, overrides=list(overrides))
 
 
-def overrides_hash(overrides: str) -> str:
-    """A short stable name for a run's overrides: 'default' when there are none."""
-    return "default" if not overrides else hashlib.sha1(overrides.encode()).hexdigest()[:10]
+def short_hash(text: str) -> str:
+    """A short stable name of ``text`` (10 hex digits of its SHA-1)."""
+    return hashlib.sha1(text.encode()).hexdigest()[:10]
+
+
+def run_key(*, _root_: DictConfig) -> str:
+    """The ``${run_key:}`` resolver of ``hydra.run.dir``: ``config_hash`` of the job's
+    config (``_root_`` without its ``hydra`` node), the name sweeps and the report give
+    the same run."""
+    job = OmegaConf.masked_copy(_root_, [k for k in _root_ if k != "hydra"])
+    return config_hash(job)
 
 
 def register_resolvers() -> None:
-    if not OmegaConf.has_resolver("overrides_hash"):
-        OmegaConf.register_new_resolver("overrides_hash", overrides_hash)
+    if not OmegaConf.has_resolver("run_key"):
+        OmegaConf.register_new_resolver("run_key", run_key)
 
 
 def result_defining(cfg: DictConfig) -> dict:
@@ -59,7 +68,7 @@ def result_defining(cfg: DictConfig) -> dict:
 def config_hash(cfg: DictConfig) -> str:
     """A short name for what a run computes: equal for configs that train the same thing,
     however they were composed (e.g. a sweep's ``ablation/pose_noise=none`` and the default)."""
-    return overrides_hash(json.dumps(result_defining(cfg), sort_keys=True, default=str))
+    return short_hash(json.dumps(result_defining(cfg), sort_keys=True, default=str))
 
 
 def check_same_run(cfg: DictConfig, saved: Path) -> None:

@@ -14,10 +14,13 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import logging
 import os
 import socket
 from collections.abc import Iterator
 from pathlib import Path
+
+log = logging.getLogger(__name__)
 
 
 class RunDirLocked(RuntimeError):
@@ -51,7 +54,7 @@ def hold_run_dir(run_dir: Path, wait: bool = False) -> Iterator[None]:
                     f"{run_dir}: already in use by {holder} (the same command is running); "
                     f"wait for it to finish, or stop it and rerun to resume"
                 ) from None
-            print(f"{run_dir}: in use by {holder}; waiting for it to finish", flush=True)
+            log.warning("%s: in use by %s; waiting for it to finish", run_dir, holder)
             fcntl.flock(f, fcntl.LOCK_EX)
         f.seek(0)
         f.truncate()

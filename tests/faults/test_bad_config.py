@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from bevlab.cli import user_errors_in_one_line
-from bevlab.run import evaluate_job, train
+from bevlab.jobs import evaluate_job, train
 from tests.helpers import run_script, smoke_config
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from bevlab.data.check import check_dataset
-from bevlab.data.datamodule import collate
-from bevlab.data.encodings import write_png
+from bevlab.data.collate import collate
 from bevlab.data.synthetic import SyntheticSequences, TargetConfig
-from bevlab.run import build_datamodule, train
+from bevlab.formats.encodings import write_png
+from bevlab.jobs import build_datamodule, train
 from bevlab.world.writer import META_KEYS
 from tests.helpers import smoke_config
 
@@ -159,14 +159,13 @@ def test_metadata_without_a_key_names_the_file_and_the_key(clean, tmp_path):
 
 
 @pytest.mark.parametrize("case", [_truncate, _grey_rgb], ids=["truncated", "grey-rgb"])
-def test_training_with_skip_runs_and_prints_the_list(clean, tmp_path, capsys, case):
+def test_training_with_skip_runs_and_logs_the_list(clean, tmp_path, caplog, case):
     root, f, _ = _corrupt(clean, tmp_path, case)
     run = tmp_path / "run"
     run.mkdir()
     m = train(_cfg(tmp_path, f"dataset.root={root}", "data.on_error=skip"), run)
     assert m["step"] == 4
-    out = capsys.readouterr().out
-    assert "skipped" in out and str(f) in out
+    assert "skipped" in caplog.text and str(f) in caplog.text
 
 
 def test_check_reports_every_problem_at_once(clean, tmp_path):

@@ -12,8 +12,8 @@ import lightning as L
 import pytest
 import torch
 
+from bevlab.jobs import train
 from bevlab.lit.checkpointing import AtomicCheckpointIO
-from bevlab.run import train
 from tests.helpers import smoke_config
 
 ROOT = Path(__file__).resolve().parents[2]

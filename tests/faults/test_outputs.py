@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from bevlab.data.encodings import DiskFullError, atomic_write_bytes
-from bevlab.run import train
+from bevlab.formats.encodings import DiskFullError, atomic_write_bytes
+from bevlab.jobs import train
 from tests.helpers import run_script, smoke_config
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from bevlab.run import train
+from bevlab.jobs import train
 from bevlab.run_lock import RunDirLocked, hold_run_dir
 from tests.helpers import smoke_config
 
@@ -74,14 +74,14 @@ def test_a_killed_holder_leaves_no_stale_lock(tmp_path):
         pass
 
 
-def test_a_shared_stage_waits_for_its_holder(tmp_path, capsys):
+def test_a_shared_stage_waits_for_its_holder(tmp_path, caplog):
     p = _hold(tmp_path)
     threading.Timer(1.0, p.kill).start()
     t0 = time.time()
     with hold_run_dir(tmp_path, wait=True):
         waited = time.time() - t0
     p.wait()
-    assert waited >= 0.9 and f"in use by pid {p.pid}" in capsys.readouterr().out
+    assert waited >= 0.9 and f"in use by pid {p.pid}" in caplog.text
 
 
 def test_killing_the_generator_ends_its_workers(tmp_path):

@@ -9,7 +9,7 @@ import sys
 import pytest
 import torch
 
-from bevlab.run import build_datamodule, build_task, evaluate, train
+from bevlab.jobs import build_datamodule, build_task, evaluate, train
 from tests.helpers import smoke_config
 
 pytestmark = [

@@ -6,8 +6,8 @@ import json
 import pytest
 import torch
 
+from bevlab.jobs import train
 from bevlab.lit.curve import plateau_gain
-from bevlab.run import train
 from tests.helpers import smoke_config
 
 
@@ -68,3 +68,17 @@ def test_a_resumed_run_continues_its_curve(tmp_path, cache):
     assert [p["step"] for p in c["points"]] == [2, 4, 6]
     assert c["points"][:2] == first
     assert c["points"][2]["minutes"] >= first[1]["minutes"]
+
+
+def test_a_finished_run_evaluated_again_keeps_its_curve_and_epoch(tmp_path, cache):
+    """A run rerun at its last step (its metrics.json lost, e.g. a torn write) trains
+    nothing: its curve keeps the last step's point, and its epoch is the finished run's."""
+    run = tmp_path / "run"
+    run.mkdir()
+    cfg = smoke_config(run, ["trainer.curve_every=2"], cache=str(cache))
+    done = train(cfg, run)
+    (run / "metrics.json").unlink()
+    again = train(cfg, run)
+    assert [p["step"] for p in json.loads((run / "curve.json").read_text())["points"]] == [2, 4]
+    for key in ("curve/last_quarter_gain", "epoch", "step", "val/mIoU"):
+        assert again[key] == done[key], key

@@ -5,9 +5,9 @@ per-sequence counts add up across shards."""
 import pytest
 import torch
 
+from bevlab.jobs import bev_grid, build_datamodule, build_task, evaluate
 from bevlab.metrics import MaskedIoU, SequenceCounts, confusion_counts
 from bevlab.models.baselines import LabelFreeBaselines
-from bevlab.run import bev_grid, build_datamodule, build_task, evaluate
 from tests.helpers import smoke_config
 
 

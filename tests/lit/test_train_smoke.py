@@ -8,10 +8,10 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from bevlab.config import register_resolvers
-from bevlab.run import build_datamodule, train
+from bevlab.jobs import build_datamodule, train
 from tests.helpers import smoke_config
 
-CONF = str(Path(__file__).resolve().parents[2] / "conf")
+CONF = str(Path(__file__).resolve().parents[2] / "src" / "bevlab" / "conf")
 register_resolvers()
 
 
@@ -282,7 +282,7 @@ def test_visualiser_renders_with_every_input_the_renderer_reads(shared, override
 def test_a_loss_term_that_cannot_be_compiled_names_the_key(shared):
     from torch._dynamo.exc import BackendCompilerFailed
 
-    from bevlab.run import build_task
+    from bevlab.jobs import build_task
 
     cfg = _cfg(shared / "a")
     dm = build_datamodule(cfg, "rendbev")

@@ -10,10 +10,10 @@ from hydra import compose, initialize_config_dir
 
 from bevlab.config import register_resolvers
 from bevlab.geometry import CameraMount, intrinsics_from_hfov
+from bevlab.jobs import bev_grid, build_model
 from bevlab.models.backbones import ImageEncoder
-from bevlab.run import bev_grid, build_model
 
-CONF = str(Path(__file__).resolve().parents[2] / "conf")
+CONF = str(Path(__file__).resolve().parents[2] / "src" / "bevlab" / "conf")
 MODELS = ["simple_bev", "skyeye", "lss"]
 register_resolvers()
 

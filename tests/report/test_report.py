@@ -8,11 +8,11 @@ import pytest
 from omegaconf import OmegaConf
 
 from bevlab.config import result_defining
+from bevlab.jobs import stage_config
 from bevlab.report import matrix, tables, trends, values
 from bevlab.report.__main__ import main
 from bevlab.report.stats import verdict
 from bevlab.report.tables import Run, Table
-from bevlab.run import stage_config
 from tests.helpers import smoke_config
 
 ALL = [*tables.TABLES, tables.COMPUTE]

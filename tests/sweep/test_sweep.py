@@ -18,7 +18,7 @@ import yaml
 
 from bevlab.sweep.driver import run_sweep
 from bevlab.sweep.report import write_report
-from bevlab.sweep.spec import SpecError, load_spec
+from bevlab.sweep.spec import SPECS_DIR, SpecError, load_spec
 from bevlab.sweep.storage import open_storage
 from tests.helpers import default_sigint
 
@@ -140,11 +140,11 @@ def test_a_read_only_output_folder_is_one_line_and_exit_2(tmp_path):
 
 def test_unknown_sweep_lists_the_available_ones():
     with pytest.raises(SpecError, match="available: .*sequence_length"):
-        load_spec(["sweep=nope"], ROOT / "sweeps")
+        load_spec(["sweep=nope"], SPECS_DIR)
 
 
 def test_shipped_sweeps_parse():
-    names = sorted(p.stem for p in (ROOT / "sweeps").glob("*.yaml"))
+    names = sorted(p.stem for p in (SPECS_DIR).glob("*.yaml"))
     assert {
         "sequence_length",
         "depth_noise",
@@ -155,7 +155,7 @@ def test_shipped_sweeps_parse():
         "hparams",
     } <= set(names)
     for n in names:
-        spec, _ = load_spec([f"sweep={n}"], ROOT / "sweeps")
+        spec, _ = load_spec([f"sweep={n}"], SPECS_DIR)
         assert spec.budget() >= 2
 
 

@@ -15,7 +15,7 @@ from bevlab.config import compose_config
 def main(argv: list[str]) -> int:
     from bevlab.audit.job import run_audit
     from bevlab.audit.report import write_audit
-    from bevlab.run import configure_process
+    from bevlab.jobs import configure_process
 
     cfg = compose_config("audit", argv)
     configure_process(cfg.trainer)

@@ -68,9 +68,9 @@ def calibrate(cfg) -> dict:
     thesis' table of its scheme (see the module docstring)."""
     from omegaconf import OmegaConf, open_dict
 
+    from bevlab.jobs import build_datamodule, evaluate
     from bevlab.report.tables import by_id
     from bevlab.report.values import paper_rows
-    from bevlab.run import build_datamodule, evaluate
 
     if cfg.dataset.kind != "synthetic":
         raise ValueError(
@@ -186,8 +186,8 @@ def markdown(res: dict) -> str:
 
 @user_errors_in_one_line("calibration")
 def main(argv: list[str]) -> int:
-    from bevlab.data.encodings import atomic_write_bytes
-    from bevlab.run import configure_process
+    from bevlab.formats.encodings import atomic_write_bytes
+    from bevlab.jobs import configure_process
 
     cfg = compose_config("calibration", argv)
     configure_process(cfg.trainer)

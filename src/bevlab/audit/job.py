@@ -29,11 +29,9 @@ from bevlab.audit.agreement import (
 from bevlab.audit.coverage import labelled_pixels, observed_cells, true_cells, used_pixels
 from bevlab.audit.landing import LandingCounts, cell_values, target_points
 from bevlab.audit.optimum import fit_free_logits
-from bevlab.data.datamodule import collate
+from bevlab.data.collate import collate
 from bevlab.data.synthetic import TargetConfig
-from bevlab.metrics import MaskedIoU
-from bevlab.models.baselines import LabelFreeBaselines
-from bevlab.run import (
+from bevlab.jobs import (
     bev_grid,
     build_datamodule,
     build_task,
@@ -42,6 +40,8 @@ from bevlab.run import (
     field_dir,
     stage_config,
 )
+from bevlab.metrics import MaskedIoU
+from bevlab.models.baselines import LabelFreeBaselines
 from bevlab.world.schemes import IGNORE
 
 BINS = ("near", "far")
@@ -68,7 +68,7 @@ def rendering_stage(cfg: DictConfig) -> DictConfig:
             if not ckpt.is_file():
                 raise ValueError(
                     f"renderer.density.checkpoint: the recipe's density field is not trained "
-                    f"yet ({ckpt} is missing); train it with 'python src/train.py "
+                    f"yet ({ckpt} is missing); train it with 'bevlab-train "
                     f"+experiment={cfg.experiment}' or give a mode=density checkpoint"
                 )
             OmegaConf.update(stage, "renderer.density.checkpoint", str(ckpt))

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bevlab.data.encodings import read_png
+from bevlab.formats.encodings import read_png
 from bevlab.world.schemes import IGNORE, get_scheme
 from bevlab.world.writer import FOLDERS, frame_problem, meta_problem
 
@@ -111,7 +111,7 @@ def check_dataset(root: Path) -> tuple[int, list[str]]:
 
 def check_job_data(cfg) -> tuple[int, list[str]]:
     """(samples, problems) of a real dataset for the job ``cfg`` (module docstring)."""
-    from bevlab.run import build_datamodule
+    from bevlab.data.datamodule import build_datamodule
 
     dm = build_datamodule(cfg, cfg.mode)
     try:
@@ -132,16 +132,13 @@ def check_job_data(cfg) -> tuple[int, list[str]]:
 def main(argv: list[str]) -> int:
     root = next((a.split("=", 1)[1] for a in argv if a.startswith("root=")), None)
     if root is None:
-        from hydra import compose, initialize_config_dir
         from omegaconf import OmegaConf
 
-        from bevlab.config import CONF_DIR, register_resolvers
+        from bevlab.config import compose_config
         from bevlab.world.generate import cache_root
         from bevlab.world.spec import DatasetSpec
 
-        register_resolvers()
-        with initialize_config_dir(version_base="1.3", config_dir=str(CONF_DIR)):
-            cfg = compose("train", overrides=argv)
+        cfg = compose_config("train", argv)
         if cfg.dataset.kind != "synthetic":
             n, problems = check_job_data(cfg)
             for p in problems:

@@ -1,5 +1,6 @@
 """LightningDataModules: what every dataset shares (``BEVDataModule``), the synthetic
-world (``SyntheticDataModule``), nuScenes, KITTI-360 and VS-Sim."""
+world (``SyntheticDataModule``), nuScenes, KITTI-360 and VS-Sim; a job's datamodule is
+its dataset config's ``dataset.datamodule`` (``build_datamodule``)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,11 @@ from pathlib import Path
 
 import lightning as L
 import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader
 
+from bevlab.data.collate import collate
 from bevlab.data.kitti360 import SKYEYE_PITCH, Kitti360Index, Kitti360Sequences, labelled_ids
 from bevlab.data.nuscenes import (
     PON_GRID,
@@ -24,7 +28,7 @@ from bevlab.data.synthetic import (
     check_label_fraction,
     label_fraction,
 )
-from bevlab.data.vssim import VSSimSequences
+from bevlab.data.vssim import VSSimSequences, viewpoint_name
 from bevlab.geometry import BEVGrid
 from bevlab.world.generate import cache_root, generate
 from bevlab.world.spec import DatasetSpec
@@ -34,17 +38,6 @@ from bevlab.world.spec import DatasetSpec
 MODES = ("rendbev", "density", "supervised", "finetune")
 
 
-def collate(samples: list[dict]) -> dict:
-    """Stack tensors; ``meta`` becomes a list of dicts; skipped samples (bad files, with
-    ``data.on_error=skip``) are dropped and their messages listed under ``skipped``. A
-    batch of skipped samples only has ``meta == []``."""
-    good = [s for s in samples if "skipped" not in s]
-    out = {k: torch.stack([s[k] for s in good]) for k in (good[0] if good else {}) if k != "meta"}
-    out["meta"] = [s["meta"] for s in good]
-    out["skipped"] = [s["skipped"] for s in samples if "skipped" in s]
-    return out
-
-
 def spread_subset(ds, n: int | None):
     """``n`` samples of ``ds`` spread evenly over its index (every sequence and town
     represented), or ``ds`` itself when ``n`` is unset or not smaller."""
@@ -52,13 +45,6 @@ def spread_subset(ds, n: int | None):
         return ds
     step = len(ds) / n
     return ds.select([ds.index[int(i * step)] for i in range(n)])
-
-
-def report_skipped(messages: list[str], where: str) -> None:
-    """Print the bad samples skipped in an epoch or an evaluation, each file once."""
-    if messages:
-        lines = "\n  ".join(sorted(set(messages)))
-        print(f"{where}: skipped {len(messages)} bad sample(s) (data.on_error=skip):\n  {lines}")
 
 
 class BEVDataModule(L.LightningDataModule, abc.ABC):
@@ -85,8 +71,16 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
         curve_samples: int | None = None,
         on_error: str = "stop",
         target_images: bool = False,
+        grid: BEVGrid | None = None,
+        viewpoint: str | None = None,
     ):
         super().__init__()
+        if viewpoint is not None and not self.viewpoints:
+            raise ValueError(
+                f"eval.viewpoints: {type(self).__name__} has no other viewpoint (the "
+                f"synthetic world renders them, VS-Sim holds 8)"
+            )
+        self.grid, self.viewpoint = grid, viewpoint
         if mode not in MODES:
             raise ValueError(f"mode: expected one of {MODES}, got '{mode}'")
         if batch_size < 1:
@@ -185,7 +179,9 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
 
 class SyntheticDataModule(BEVDataModule):
     """The synthetic world: generated on first use into the cache keyed by the spec hash
-    (or read from ``root``)."""
+    (or read from ``root``); a ``viewpoint`` renders its val split from that rig."""
+
+    viewpoints = True
 
     def __init__(
         self,
@@ -193,9 +189,13 @@ class SyntheticDataModule(BEVDataModule):
         cache_dir: str,
         root: str | None = None,
         gen_workers: int = 2,
+        viewpoint: str | None = None,
         **kwargs,
     ):
-        super().__init__(**kwargs)
+        super().__init__(viewpoint=viewpoint, **kwargs)
+        world = dict(world)
+        if viewpoint is not None:  # a fixed viewpoint: no random rigs of training
+            world.update(rig=viewpoint, splits={"val": world["splits"]["val"]}, rig_sampler=None)
         self.spec = DatasetSpec.from_dict(world)
         self.root = Path(root) if root else cache_root(cache_dir, self.spec)
         self.gen_workers = gen_workers
@@ -237,10 +237,10 @@ class NuScenesDataModule(BEVDataModule):
         depth_source: str = "metric3d_giant2",
         pv_source: str = "pseudo",
         target_frames: str = "keyframes",
-        grid: BEVGrid | None = None,
         **kwargs,
     ):
         super().__init__(**kwargs)
+        grid = self.grid
         if grid is not None and (grid.x, grid.y, grid.resolution) != (
             PON_GRID.x,
             PON_GRID.y,
@@ -294,7 +294,6 @@ class Kitti360DataModule(BEVDataModule):
         self,
         root: str,
         labels_root: str | None,
-        grid,
         class_names: list[str],
         size: tuple[int, int] = (1408, 384),
         camera_height: float = 1.55,
@@ -311,7 +310,7 @@ class Kitti360DataModule(BEVDataModule):
         self.root = Path(root)
         self.labels_root = Path(labels_root) if labels_root else self.root / "KITTI-360-BEV"
         self.reader = dict(
-            grid=grid,
+            grid=self.grid,
             class_names=list(class_names),
             size=tuple(size),
             camera_height=camera_height,
@@ -355,28 +354,41 @@ class Kitti360DataModule(BEVDataModule):
 
 
 class VSSimDataModule(BEVDataModule):
-    """VS-Sim (CARLA) in bevlab's layout (``bevlab.data.vssim``), one or several viewpoints;
-    the val split is the layout's val, or its test split when there is none."""
+    """VS-Sim (CARLA) in bevlab's layout (``bevlab.data.vssim``), the viewpoint(s) of
+    ``rigs`` (bevlab's rig presets, ``dataset.world.rig``: a name or a list), or of
+    ``viewpoint`` alone; the val split is the layout's val, or its test split when there
+    is none."""
+
+    viewpoints = True
 
     def __init__(
         self,
         root: str,
-        viewpoints: list[str],
+        rigs: str | list[str],
         class_names: list[str],
-        grid,
         tags: str = "new",
+        rig_sampler: dict | None = None,
+        viewpoint: str | None = None,
         **kwargs,
     ):
-        super().__init__(**kwargs)
-        self.root, self.viewpoints, self.tags = Path(root), list(viewpoints), tags
-        self.class_names, self.grid = list(class_names), grid
+        super().__init__(viewpoint=viewpoint, **kwargs)
+        if viewpoint is None and rig_sampler:
+            raise ValueError(
+                "dataset.world.rig_sampler: random rigs exist only in the synthetic world; "
+                "recorded VS-Sim has its 8 viewpoints (use dataset=synthetic_vssim)"
+            )
+        rigs = [viewpoint] if viewpoint is not None else rigs
+        rigs = [rigs] if isinstance(rigs, str) else list(rigs)
+        self.root, self.tags = Path(root), tags
+        self.folders = [viewpoint_name(r) for r in rigs]
+        self.class_names = list(class_names)
 
     def make_split(self, split: str, targets: TargetConfig, train: bool) -> VSSimSequences:
         label_free = train and self.label_free
         return VSSimSequences(
             self.root,
             split,
-            self.viewpoints,
+            self.folders,
             self.class_names,
             self.grid,
             targets,
@@ -387,3 +399,42 @@ class VSSimDataModule(BEVDataModule):
             on_error=self.on_error,
             target_images=self.target_images,
         )
+
+
+def bev_grid(cfg: DictConfig) -> BEVGrid:
+    """The dataset's BEV grid (``dataset.grid``: metres in the BEV frame)."""
+    g = cfg.dataset.grid
+    return BEVGrid(x=g.x, y=g.y, resolution=g.resolution, z=g.z)
+
+
+def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> BEVDataModule:
+    """``dataset.datamodule`` (its ``_target_``, a ``BEVDataModule``, with the dataset's
+    own arguments) given the job's mode, grid and ``data.*`` / ``ablation.*`` arguments;
+    with ``rig``, the val split alone, seen from that viewpoint (``eval.viewpoints``)."""
+    node = cfg.dataset.get("datamodule")
+    if node is None or not node.get("_target_"):
+        raise ValueError(
+            f"dataset.datamodule: dataset '{cfg.dataset.name}' names no datamodule "
+            f"(expected a block with _target_: a bevlab.data.datamodule.BEVDataModule)"
+        )
+    # objects are passed after instantiation: Hydra would turn the grid into a config
+    dm = instantiate(node, _partial_=True, _convert_="all")(
+        mode=mode,
+        grid=bev_grid(cfg),
+        viewpoint=rig,
+        targets=OmegaConf.to_container(cfg.ablation.targets, resolve=True),
+        label_fraction=cfg.ablation.label_fraction,
+        batch_size=cfg.data.batch_size,
+        num_workers=cfg.data.num_workers,
+        seed=cfg.seed,
+        max_val_samples=cfg.data.max_val_samples,
+        curve_samples=cfg.data.get("curve_samples"),
+        on_error=cfg.data.get("on_error", "stop"),
+        target_images=mode == "density" or bool(cfg.data.get("target_images", False)),
+    )
+    if not isinstance(dm, BEVDataModule):
+        raise ValueError(
+            f"dataset.datamodule._target_: {node._target_} is a {type(dm).__name__}, "
+            f"expected a bevlab.data.datamodule.BEVDataModule"
+        )
+    return dm

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from PIL import Image
 
-from bevlab.data.encodings import atomic_write_bytes, read_png
+from bevlab.formats.encodings import atomic_write_bytes, read_png
 
 FORMATS = ("png_uint16", "npy_float16")
 

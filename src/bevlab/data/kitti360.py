@@ -37,6 +37,7 @@ counted); target offsets count those frames; times are frame / 10 s (10 Hz).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,11 +48,13 @@ from PIL import Image
 
 from bevlab.data.check import missing_files, require_all
 from bevlab.data.depth_store import DepthStore
-from bevlab.data.encodings import read_png, read_rgb
 from bevlab.data.pv_labels import IGNORE, multiclass_lut, read_class_map
 from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
+from bevlab.formats.encodings import read_png, read_rgb
 from bevlab.geometry import BEVGrid, CameraMount, scale_intrinsics
 from bevlab.world.schemes import CITYSCAPES_TRAIN_IDS, SKYEYE_CLASSES
+
+log = logging.getLogger(__name__)
 
 # KITTI-360's label ids (kitti360Scripts' labels.py, 'id' column), names as Cityscapes'
 KITTI360_LABEL_IDS = (
@@ -221,9 +224,12 @@ class Kitti360Sequences(ReferenceFrames):
             else:
                 skipped += 1
         if skipped:
-            print(
-                f"KITTI-360 {self.split}: {skipped} of {skipped + len(self.index)} samples have "
-                f"no pose in data_poses/<seq>/cam0_to_world.txt and are left out"
+            log.warning(
+                "KITTI-360 %s: %d of %d samples have no pose in "
+                "data_poses/<seq>/cam0_to_world.txt and are left out",
+                self.split,
+                skipped,
+                skipped + len(self.index),
             )
         if not self.index:
             raise FileNotFoundError(

@@ -40,9 +40,9 @@ from PIL import Image
 
 from bevlab.data.check import missing_files, require_all
 from bevlab.data.depth_store import DepthStore
-from bevlab.data.encodings import decode_multilabel, read_png, read_rgb
 from bevlab.data.pv_labels import multilabel_lut, read_class_map
 from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
+from bevlab.formats.encodings import decode_multilabel, read_png, read_rgb
 from bevlab.geometry import BEVGrid, from_quaternion, scale_intrinsics
 
 TABLES = ("scene", "sample", "sample_data", "calibrated_sensor", "ego_pose", "sensor")

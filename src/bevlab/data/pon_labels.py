@@ -46,7 +46,6 @@ import torch
 from shapely import affinity
 from shapely.geometry import Polygon, box
 
-from bevlab.data.encodings import encode_multilabel
 from bevlab.data.lidar import apply, read_lidar
 from bevlab.data.nuscenes import (
     PON_CLASSES,
@@ -56,6 +55,7 @@ from bevlab.data.nuscenes import (
     read_table,
     record_pose,
 )
+from bevlab.formats.encodings import encode_multilabel
 
 _X1, _Z1, _X2, _Z2 = PON_EXTENTS
 FILLS = ("convex", "poly")  # cv2.fillConvexPoly (PON's released code) | cv2.fillPoly

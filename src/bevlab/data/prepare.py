@@ -44,12 +44,12 @@ from pathlib import Path
 from rich.progress import Progress
 
 from bevlab.data.depth_store import FORMATS, DepthStore
-from bevlab.data.encodings import atomic_write_bytes, read_rgb, write_png
 from bevlab.data.kitti360 import image_path, read_cam0_to_world, read_perspective
 from bevlab.data.lidar import frame_depth, lidar_frames
 from bevlab.data.nuscenes import PON_CLASSES, NuScenesIndex, missing_dataset, not_found
 from bevlab.data.prepare_depth import load_metric3d, predict_depth
 from bevlab.data.prepare_pv import PVFrame, check_class_map, import_pv
+from bevlab.formats.encodings import atomic_write_bytes, read_rgb, write_png
 from bevlab.lifetime import die_with_parent
 from bevlab.world.schemes import SKYEYE_CLASSES
 

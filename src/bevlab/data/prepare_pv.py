@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bevlab.data.encodings import atomic_write_bytes, read_png
 from bevlab.data.pv_labels import multiclass_lut, multilabel_lut, read_class_map
+from bevlab.formats.encodings import atomic_write_bytes, read_png
 
 DRIVE = re.compile(r"\d{4}_\d{2}_\d{2}_drive_\d{4}_sync")
 CAMERA = re.compile(r"image_\d{2}")

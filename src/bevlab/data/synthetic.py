@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from bevlab.data.encodings import decode_depth, decode_multilabel, decode_occupancy, read_png
+from bevlab.formats.encodings import decode_depth, decode_multilabel, decode_occupancy, read_png
 from bevlab.geometry import perturb_pose, relative_pose
 from bevlab.world.schemes import IGNORE, get_scheme
 from bevlab.world.writer import frame_problem, meta_problem

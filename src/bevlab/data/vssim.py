@@ -23,7 +23,7 @@ is ours (the synthetic world writes it: ``python -m bevlab.world.export_vssim``)
                                            bev/{frame:06d}.png        uint8 ids of bev.json's
                                                                       classes, 255 unknown
 
-Frames (``bevlab.data.carla``): CARLA's left-handed frames become bevlab's right-handed
+Frames (``bevlab.formats.carla``): CARLA's left-handed frames become bevlab's right-handed
 ones; the BEV frame is the ego frame (its origin on the ground below the vehicle origin),
 so ``T_bev_cam`` is the camera's mounting, offsets included, and
 ``T_world_cam = T_world_ego @ T_bev_cam``. Viewpoint folder names are bevlab's rig presets
@@ -42,9 +42,9 @@ from pathlib import Path
 
 import torch
 
-from bevlab.data import carla
-from bevlab.data.encodings import read_png
 from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
+from bevlab.formats import carla
+from bevlab.formats.encodings import read_png
 from bevlab.geometry import BEVGrid
 from bevlab.world.schemes import IGNORE
 

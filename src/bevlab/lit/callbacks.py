@@ -10,8 +10,8 @@ import numpy as np
 import torch
 from lightning.pytorch.loggers import WandbLogger
 
-from bevlab.data.encodings import write_png
-from bevlab.world.preview import colour_ids
+from bevlab.formats.encodings import write_png
+from bevlab.visualise import colour_ids
 
 
 class StepTimer(L.Callback):

@@ -13,12 +13,13 @@
 - ``SaveOnInterrupt``: on SIGTERM (noted by its handler; every rank stops at the end of
   the batch, raising ``SIGTERMException``) or Ctrl-C, save ``last.ckpt`` at the current step before exiting,
   so that rerunning the same command resumes there. Exit codes: SIGTERM 143 (128 + 15,
-  raised by ``bevlab.run``), Ctrl-C 1 (Lightning's own exit).
+  raised by ``bevlab.jobs.fit``), Ctrl-C 1 (Lightning's own exit).
 """
 
 from __future__ import annotations
 
 import errno
+import logging
 import os
 import pickle
 import random
@@ -32,7 +33,9 @@ import torch
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
-from bevlab.data.encodings import DiskFullError
+from bevlab.formats.encodings import DiskFullError
+
+log = logging.getLogger(__name__)
 
 
 def tensor_bytes(obj) -> int:
@@ -110,27 +113,29 @@ class RandomStateInCheckpoint:
 
 
 class LastCheckpoint(L.Callback):
-    """Save ``path`` every ``every_n_steps`` training steps and at the end of training."""
+    """Save ``path`` every ``every_n_steps`` training steps and at the end of training
+    (unless that state, step and epoch, is on disk already: the end of training may close
+    an epoch after the last step's save)."""
 
     def __init__(self, path: Path, every_n_steps: int):
         super().__init__()
         self.path, self.every = Path(path), int(every_n_steps)
-        self.saved_step = -1
+        self.saved: tuple[int, int] | None = None  # (step, epoch) of the file
 
     def _save(self, trainer: L.Trainer) -> None:
         trainer.save_checkpoint(self.path, weights_only=False)  # all of it: a resume needs it
-        self.saved_step = trainer.global_step
+        self.saved = (trainer.global_step, trainer.current_epoch)
 
     def on_train_start(self, trainer: L.Trainer, pl_module) -> None:
-        if trainer.ckpt_path is not None:  # resumed: that step is on disk already
-            self.saved_step = trainer.global_step
+        if trainer.ckpt_path is not None:  # resumed: that state is on disk already
+            self.saved = (trainer.global_step, trainer.current_epoch)
 
     def on_train_batch_end(self, trainer: L.Trainer, *args) -> None:
         if self.every > 0 and trainer.global_step % self.every == 0:
             self._save(trainer)
 
     def on_train_end(self, trainer: L.Trainer, pl_module) -> None:
-        if trainer.global_step != self.saved_step:
+        if (trainer.global_step, trainer.current_epoch) != self.saved:
             self._save(trainer)
 
 
@@ -174,34 +179,9 @@ class SaveOnInterrupt(L.Callback):
         what = "SIGTERM" if isinstance(exception, SIGTERMException) else "interrupt"
         trainer.save_checkpoint(self.path, weights_only=False)  # every rank: a collective
         if trainer.is_global_zero:
-            print(
-                f"{what} at step {trainer.global_step}: saved {self.path}; "
-                f"rerun the same command to resume",
-                flush=True,
+            log.warning(
+                "%s at step %d: saved %s; rerun the same command to resume",
+                what,
+                trainer.global_step,
+                self.path,
             )
-
-
-def load_prefixed_weights(
-    module: torch.nn.Module, path: str | Path, prefix: str, what: str
-) -> None:
-    """Load the ``prefix``-ed weights of a Lightning checkpoint (``state_dict`` keys such as
-    ``model.*``) into ``module``; a missing or an unexpected key, or a shape mismatch, is a
-    ValueError naming the file, ``what`` did not match, and the keys."""
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    state = state.get("state_dict", state)
-    loaded = {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
-    own = module.state_dict()
-    missing = [k for k in own if k not in loaded]
-    unexpected = [k for k in loaded if k not in own]
-    shapes = [
-        f"{k} {tuple(loaded[k].shape)} vs {tuple(v.shape)}"
-        for k, v in own.items()
-        if k in loaded and loaded[k].shape != v.shape
-    ]
-    if missing or unexpected or shapes:
-        raise ValueError(
-            f"{path}: {what}: missing {missing[:5]}, unexpected {unexpected[:5]}, shape "
-            f"(checkpoint vs model) {shapes[:5]} ({len(missing)} missing, "
-            f"{len(unexpected)} unexpected, {len(shapes)} shapes)"
-        )
-    module.load_state_dict(loaded)

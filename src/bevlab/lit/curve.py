@@ -22,7 +22,7 @@ from pathlib import Path
 import lightning as L
 from lightning.pytorch.utilities import rank_zero_only
 
-from bevlab.data.encodings import atomic_write_bytes
+from bevlab.formats.encodings import atomic_write_bytes
 
 
 def plateau_gain(points: list[dict], max_steps: int) -> float | None:
@@ -61,9 +61,15 @@ class LearningCurve(L.Callback):
 
     def on_train_start(self, trainer, pl_module) -> None:
         self._t0, self._val_s = time.perf_counter(), 0.0
-        # a validation right after the checkpoint's step is not in the checkpoint's state:
-        # keep what the file holds up to the step training resumes from
-        step = int(trainer.global_step)
+        self._keep_file_points(int(trainer.global_step))
+
+    def on_fit_end(self, trainer, pl_module) -> None:
+        # a fit resumed at its last step trains nothing: on_train_start never ran
+        self._keep_file_points(int(trainer.global_step))
+
+    def _keep_file_points(self, step: int) -> None:
+        """A validation right after the checkpoint's step is not in the checkpoint's state:
+        keep what ``curve.json`` holds up to ``step``, the step training resumed from."""
         if step and self.path.is_file():
             have = {p["step"] for p in self.points}
             kept = [

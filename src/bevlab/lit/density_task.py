@@ -25,11 +25,18 @@ import torch
 import torch.nn.functional as F
 from torchmetrics import MeanAbsolutePercentageError, MeanMetric, MeanSquaredError
 
-from bevlab.data.datamodule import report_skipped
-from bevlab.data.encodings import atomic_write_bytes
+from bevlab.data.collate import report_skipped
+from bevlab.formats.encodings import atomic_write_bytes
 from bevlab.geometry import normalise_pixels, pixel_grid
 from bevlab.lit.checkpointing import RandomStateInCheckpoint
-from bevlab.lit.schedule import adamw_one_cycle
+from bevlab.lit.schedule import (
+    OptimiserFactory,
+    SchedulerFactory,
+    default_optimiser,
+    lightning_optimisation,
+    warmup_cosine,
+)
+from bevlab.models.weights import load_prefixed_weights
 from bevlab.render.density.field import DensityField
 from bevlab.render.density.photometric import edge_aware_smoothness, reconstruction_loss
 from bevlab.render.volumetric import composite_weights, disparity_samples
@@ -58,8 +65,8 @@ class DensityFieldTask(RandomStateInCheckpoint, L.LightningModule):
         samples: int = 32,
         ssim_weight: float = 0.85,
         smoothness: float = 1e-3,
-        lr: float = 5e-4,
-        weight_decay: float = 1e-4,
+        optimizer: OptimiserFactory | None = None,
+        scheduler: SchedulerFactory = warmup_cosine,
         max_steps: int = 1000,
         eval_range: tuple[float, float] = (3.0, 50.0),
         ray_stride: int = 1,
@@ -69,7 +76,8 @@ class DensityFieldTask(RandomStateInCheckpoint, L.LightningModule):
             raise ValueError(f"field.ray_stride: expected >= 1, got {ray_stride}")
         self.field, self.samples, self.ray_stride = field, samples, ray_stride
         self.ssim_weight, self.smoothness = ssim_weight, smoothness
-        self.lr, self.weight_decay, self.max_steps = lr, weight_decay, max_steps
+        self.make_optimizer = optimizer or default_optimiser(5e-4)
+        self.make_scheduler, self.max_steps = scheduler, max_steps
         self.eval_range = tuple(eval_range)
         self.abs_rel = MeanAbsolutePercentageError()
         self.rmse = MeanSquaredError(squared=False)
@@ -79,6 +87,12 @@ class DensityFieldTask(RandomStateInCheckpoint, L.LightningModule):
         self.predict_out: Path | None = None  # where predict writes the split's depth errors
         self.predict_results: dict | None = None  # and what it found, in this process
         self.skipped_samples: list[str] = []
+
+    def load_model_weights(self, path: str) -> None:
+        """The field's weights (``field.*``) of a Lightning checkpoint."""
+        load_prefixed_weights(
+            self.field, path, "field.", "checkpoint does not match the field config"
+        )
 
     def render_depth(self, image: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
         """z-depth (B, H, W) in metres rendered by the field along the rays of ``image``
@@ -194,7 +208,7 @@ class DensityFieldTask(RandomStateInCheckpoint, L.LightningModule):
         return out
 
     def predict_step(self, batch: dict, batch_idx: int) -> None:
-        """Evaluation of a split (``bevlab.run.train_density``): the rendered depth's errors
+        """Evaluation of a split (``bevlab.jobs.evaluation.evaluate_density``): the rendered depth's errors
         accumulated; ``on_predict_epoch_end`` keeps them in ``predict_results`` and writes
         them to ``predict_out`` (rank 0), for a launcher whose processes were spawned."""
         self.skipped_samples.extend(batch["skipped"])
@@ -213,4 +227,6 @@ class DensityFieldTask(RandomStateInCheckpoint, L.LightningModule):
             self.log(k, v)
 
     def configure_optimizers(self):
-        return adamw_one_cycle(self.parameters(), self.lr, self.weight_decay, self.max_steps)
+        return lightning_optimisation(
+            self.parameters(), self.make_optimizer, self.make_scheduler, self.max_steps
+        )

@@ -22,9 +22,35 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
-from bevlab.data.datamodule import report_skipped
-from bevlab.data.encodings import atomic_write_bytes
+from bevlab.data.collate import report_skipped
+from bevlab.formats.encodings import atomic_write_bytes
 from bevlab.metrics import MaskedIoU, SequenceCounts, confusion_counts
+
+
+def method_logits(model: nn.Module | None, baselines: nn.Module, batch: dict) -> dict:
+    """{method: (B, C, Hb, Wb) BEV logits} of a batch: the baselines where the batch
+    carries the reference frame's PV labels and depth, and the model (as ``model``)."""
+    preds = baselines(batch) if "tgt_semantics" in batch else {}
+    if model is not None:
+        preds["model"] = model(batch["image"], batch["K"], batch["T_bev_cam"])
+    return preds
+
+
+class MethodPredictions(L.LightningModule):
+    """The BEV logits of ``model`` (if any) and of the ``baselines`` for each batch of the
+    predict loop, returned on the CPU as float32 (``method_logits``: what ``SplitEvaluation``
+    scores), for figures."""
+
+    def __init__(self, model: nn.Module | None, baselines: nn.Module):
+        super().__init__()
+        self.model, self.baselines = model, baselines
+
+    def predict_step(self, batch: dict, batch_idx: int) -> dict[str, torch.Tensor]:
+        if not batch["meta"]:
+            return {}
+        return {
+            k: v.float().cpu() for k, v in method_logits(self.model, self.baselines, batch).items()
+        }
 
 
 class SplitEvaluation(L.LightningModule):
@@ -54,9 +80,7 @@ class SplitEvaluation(L.LightningModule):
         self.skipped.extend(batch["skipped"])
         if not batch["meta"]:
             return None
-        preds = self.baselines(batch) if "tgt_semantics" in batch else {}
-        if self.model is not None:
-            preds["model"] = self.model(batch["image"], batch["K"], batch["T_bev_cam"])
+        preds = method_logits(self.model, self.baselines, batch)
         seqs = [m["seq_id"] for m in batch["meta"]]
         for k, p in preds.items():
             counts = confusion_counts(

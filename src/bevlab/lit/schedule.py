@@ -1,31 +1,55 @@
-"""The optimiser of every bevlab task: AdamW with a one-cycle learning-rate schedule."""
+"""The optimisation of every bevlab task: an optimiser and a learning-rate schedule given as
+partials (``optim.optimizer``, ``optim.scheduler``: Hydra ``_partial_`` configs); the
+default is AdamW with 10 % linear warm-up and cosine decay to 0 (``warmup_cosine``)."""
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import torch
 
+OptimiserFactory = Callable[[list[torch.nn.Parameter]], torch.optim.Optimizer]
+SchedulerFactory = Callable[..., torch.optim.lr_scheduler.LRScheduler]
 
-def adamw_one_cycle(
-    params: Iterable[torch.nn.Parameter], lr: float, weight_decay: float, max_steps: int
-) -> dict:
-    """AdamW with 10 % linear warm-up and cosine decay to 0 at ``max_steps``, as Lightning's
-    ``configure_optimizers`` return value (stepped every optimiser step).
+
+def warmup_cosine(
+    optimizer: torch.optim.Optimizer, total_steps: int, warmup_fraction: float = 0.1
+) -> torch.optim.lr_scheduler.LambdaLR:
+    """Linear warm-up from 4 % over ``warmup_fraction`` of ``total_steps``, then cosine
+    decay to 0 at ``total_steps`` (stepped every optimiser step).
 
     A LambdaLR keeps no step count of its own in its state, so a run resumed with a
     longer ``max_steps`` continues on the longer schedule."""
-    opt = torch.optim.AdamW(
-        [p for p in params if p.requires_grad], lr=lr, weight_decay=weight_decay
-    )
-    total = max(2, max_steps)
-    warm = max(1, int(0.1 * total))
+    if not 0 <= warmup_fraction < 1:
+        raise ValueError(
+            f"optim.scheduler.warmup_fraction: expected a value in [0, 1), got {warmup_fraction}"
+        )
+    total = max(2, total_steps)
+    warm = max(1, int(warmup_fraction * total))
 
     def one_cycle(step: int) -> float:
         if step < warm:
             return 0.04 + 0.96 * step / warm
         return 0.5 * (1 + math.cos(math.pi * min(1.0, (step - warm) / max(1, total - warm))))
 
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, one_cycle)
+    return torch.optim.lr_scheduler.LambdaLR(optimizer, one_cycle)
+
+
+def default_optimiser(lr: float = 2e-3, weight_decay: float = 1e-4) -> OptimiserFactory:
+    """AdamW as a partial (what ``conf/train.yaml``'s ``optim.optimizer`` builds)."""
+    return functools.partial(torch.optim.AdamW, lr=lr, weight_decay=weight_decay)
+
+
+def lightning_optimisation(
+    params: Iterable[torch.nn.Parameter],
+    optimizer: OptimiserFactory,
+    scheduler: SchedulerFactory,
+    max_steps: int,
+) -> dict:
+    """``configure_optimizers``' return value: ``optimizer`` of the trainable ``params``,
+    ``scheduler(optimizer, total_steps=max_steps)`` stepped every step."""
+    opt = optimizer([p for p in params if p.requires_grad])
+    sched = scheduler(opt, total_steps=max_steps)
     return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}

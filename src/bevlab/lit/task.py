@@ -8,6 +8,7 @@ weighted terms; validation accumulates masked IoU over the whole split.
 
 from __future__ import annotations
 
+import logging
 import time
 
 import lightning as L
@@ -15,12 +16,21 @@ import torch
 from torch import nn
 from torch._dynamo.exc import BackendCompilerFailed
 
-from bevlab.data.datamodule import report_skipped
-from bevlab.lit.checkpointing import RandomStateInCheckpoint, load_prefixed_weights
-from bevlab.lit.schedule import adamw_one_cycle
+from bevlab.data.collate import report_skipped
+from bevlab.lit.checkpointing import RandomStateInCheckpoint
+from bevlab.lit.schedule import (
+    OptimiserFactory,
+    SchedulerFactory,
+    default_optimiser,
+    lightning_optimisation,
+    warmup_cosine,
+)
 from bevlab.losses.motion import flow_smoothness, mask_dynamic
 from bevlab.metrics import MaskedIoU
+from bevlab.models.weights import load_prefixed_weights
 from bevlab.render.pixels import RenderedPixels
+
+log = logging.getLogger(__name__)
 
 
 class BEVTask(RandomStateInCheckpoint, L.LightningModule):
@@ -34,8 +44,8 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         num_classes: int,
         multilabel: bool,
         class_names: list[str],
-        lr: float = 2e-3,
-        weight_decay: float = 1e-4,
+        optimizer: OptimiserFactory | None = None,
+        scheduler: SchedulerFactory = warmup_cosine,
         max_steps: int = 1000,
         init_ckpt: str | None = None,
         on_nonfinite: str = "stop",
@@ -63,7 +73,8 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
             self.loss_weights["flow_smoothness"] = flow_smoothness
         self.mode, self.num_classes, self.multilabel = mode, num_classes, multilabel
         self.class_names = list(class_names)
-        self.lr, self.weight_decay, self.max_steps = lr, weight_decay, max_steps
+        self.make_optimizer = optimizer or default_optimiser(2e-3)
+        self.make_scheduler, self.max_steps = scheduler, max_steps
         self.val_iou = MaskedIoU(num_classes, multilabel)
         self.timing: dict[str, float] = {"forward": 0.0, "render_loss": 0.0, "n": 0}
         if mode == "finetune":
@@ -184,7 +195,7 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
             if self.on_nonfinite == "stop":
                 raise FloatingPointError(msg)
             self.nonfinite_skipped += 1
-            print(f"skipped: {msg} ({self.nonfinite_skipped} so far)", flush=True)
+            log.warning("skipped: %s (%d so far)", msg, self.nonfinite_skipped)
             return None
         for name, value in terms.items():
             self.log(f"train/{name}", value, prog_bar=False, batch_size=len(batch["meta"]))
@@ -213,4 +224,6 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         self.val_iou.reset()
 
     def configure_optimizers(self):
-        return adamw_one_cycle(self.parameters(), self.lr, self.weight_decay, self.max_steps)
+        return lightning_optimisation(
+            self.parameters(), self.make_optimizer, self.make_scheduler, self.max_steps
+        )

@@ -8,11 +8,15 @@ overrides given to every run (e.g. ``trainer.accelerator=gpu``)."""
 from __future__ import annotations
 
 import argparse
+import logging
 import time
 from pathlib import Path
 
+from bevlab.cli import log_to_stdout
 from bevlab.config import register_resolvers
 from bevlab.report import figures, matrix, tables, trends, values, write
+
+log = logging.getLogger(__name__)
 
 
 def select(ids: str | None) -> list[tables.Table]:
@@ -22,6 +26,7 @@ def select(ids: str | None) -> list[tables.Table]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    log_to_stdout()
     ap = argparse.ArgumentParser(prog="python -m bevlab.report", description=__doc__)
     ap.add_argument("--profile", default="quick", choices=matrix.PROFILES)
     ap.add_argument("--tables", default=None, help="comma-separated table ids (default: all)")
@@ -124,7 +129,7 @@ def make_figures(
             if draw():
                 made.append(f"`{name}`")
         except Exception as e:  # a figure must not cost the tables
-            print(f"[report] figure {name} failed: {type(e).__name__}: {e}")
+            log.error("[report] figure %s failed: %s: %s", name, type(e).__name__, e)
             failed.append(f"`{name}` ({type(e).__name__}: {e})")
     return (
         "Figures: "

@@ -111,12 +111,10 @@ def qualitative_figure(run_dir: Path, out: Path, samples: int = 3) -> Path | Non
     """RGB / ground truth / IPM / depth unprojection / RendBEV of the first val samples,
     from the RendBEV pretraining of a fine-tuning run (``stages.json``); None when that
     run has not finished."""
-    import torch
     from omegaconf import OmegaConf
 
-    from bevlab.models.baselines import LabelFreeBaselines
-    from bevlab.run import bev_grid, build_datamodule, build_task
-    from bevlab.world.preview import bev_image
+    from bevlab.jobs import build_datamodule, build_eval_task, predict
+    from bevlab.visualise import bev_image
 
     stages = run_dir / "stages.json"
     if not stages.is_file():
@@ -129,19 +127,14 @@ def qualitative_figure(run_dir: Path, out: Path, samples: int = 3) -> Path | Non
     dm = build_datamodule(cfg, "rendbev")
     dm.prepare_data()
     dm.setup("validate")
-    task = build_task(cfg, "rendbev")
-    task.load_model_weights(str(ckpt))
-    task.eval()
-    grid, C, ml = bev_grid(cfg), len(cfg.dataset.class_names), cfg.dataset.multilabel
-    batch = next(iter(dm.val_dataloader()))
+    C, ml = len(cfg.dataset.class_names), cfg.dataset.multilabel
+    (batch,), (logits,) = predict(cfg, dm, build_eval_task(cfg, str(ckpt)), "val", batches=1)
     n = min(samples, len(batch["meta"]))
-    with torch.no_grad():
-        baselines = LabelFreeBaselines(grid, C, ml, cfg.eval.unproj_coarse)(batch)
-        preds = {
-            "IPM": baselines["IPM"],
-            "depth unprojection": baselines["depth_unprojection"],
-            "RendBEV": task.model(batch["image"], batch["K"], batch["T_bev_cam"]),
-        }
+    preds = {
+        "IPM": logits["IPM"],
+        "depth unprojection": logits["depth_unprojection"],
+        "RendBEV": logits["model"],
+    }
     cols = ["RGB", "ground truth", *preds]
     fig, axes = plt.subplots(n, len(cols), figsize=(2.6 * len(cols), 2.4 * n), squeeze=False)
     for i in range(n):

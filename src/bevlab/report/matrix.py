@@ -5,7 +5,7 @@ A job's directory is ``<outputs>/report/runs/<experiment>-<config hash>``: the h
 composed, resolved config (``bevlab.config.config_hash``), so a finished run is found again
 by any later invocation, an interrupted one resumes from its last checkpoint, and a
 changed config (code, profile, overrides) gets a new directory: only what changed reruns.
-Each job runs ``src/train.py`` in a child process (the command a user would type), its
+Each job runs ``bevlab-train`` (``python -m bevlab.cli.train``) in a child process (the command a user would type), its
 output in ``train.log``; ``report_run.json`` records the command, exit status, wall time,
 peak resident memory of the child and the hardware.
 """
@@ -23,13 +23,14 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from bevlab.config import CONF_DIR, config_hash
-from bevlab.data.encodings import atomic_write_bytes
+from bevlab.config import config_hash
+from bevlab.formats.encodings import atomic_write_bytes
+from bevlab.jobs import environment
 from bevlab.report.tables import Run, Table, seeded
 from bevlab.results import BadMetrics, final_step, read_metrics
 from bevlab.sweep.trial import compose_train
 
-TRAIN_SCRIPT = CONF_DIR.parent / "src" / "train.py"
+TRAIN_COMMAND = [sys.executable, "-m", "bevlab.cli.train"]  # bevlab-train
 PROFILES = ("smoke", "quick", "full")
 # What the matrix adds to a profile. quick: 200 steps per run (the quick profile trains 500)
 # so that the 33 runs fit 3 hours on a 2-core CPU (about 1.1 s per step at quick sizes);
@@ -67,7 +68,7 @@ def data_source(dataset: str, overrides: tuple[str, ...] = ()) -> DataSource:
 @dataclass
 class Job:
     run: Run
-    overrides: list[str]  # everything after src/train.py
+    overrides: list[str]  # everything after bevlab-train
     cfg: DictConfig
     run_dir: Path
     tables: list[str] = field(default_factory=list)
@@ -155,24 +156,24 @@ def execute(job: Job) -> dict:
     """Train ``job`` in a child process; returns (and saves) its ``report_run.json``."""
     job.run_dir.mkdir(parents=True, exist_ok=True)
     cmd = [
-        sys.executable,
-        str(TRAIN_SCRIPT),
+        *TRAIN_COMMAND,
         *job.overrides,
         f"hydra.run.dir={job.run_dir}",
         "trainer.progress_bar=false",
     ]
     t0 = time.time()
     with open(job.run_dir / "train.log", "w") as log:
-        returncode = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=CONF_DIR.parent)
+        returncode = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT)
     # the run's own high-water mark (each stage's, in its metrics.json): the ru_maxrss of
     # a child also counts this process' memory at the fork
     peaks = [v for k, v in (job.metrics() or {}).items() if k.endswith("peak_rss_mib")]
     rec = {
-        "command": " ".join(["python src/train.py", *job.overrides]),
+        "command": " ".join(["bevlab-train", *job.overrides]),
         "returncode": returncode,
         "wall_time_s": round(time.time() - t0, 1),
         "peak_rss_mib": max(peaks) if peaks else None,
         "hardware": hardware(),
+        "environment": environment(),  # git commit, package versions, hardware
         "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
     atomic_write_bytes(job.run_dir / "report_run.json", json.dumps(rec, indent=1).encode())

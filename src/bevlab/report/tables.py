@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 @dataclass(frozen=True)
 class Run:
-    """One training job: ``python src/train.py +experiment=<experiment> <overrides>``."""
+    """One training job: ``bevlab-train +experiment=<experiment> <overrides>``."""
 
     experiment: str
     overrides: tuple[str, ...] = ()

@@ -14,6 +14,7 @@ the study goes on; Ctrl-C requeues the interrupted trial and exits.
 from __future__ import annotations
 
 import importlib
+import logging
 import os
 import socket
 import threading
@@ -24,6 +25,8 @@ from optuna.trial import TrialState
 
 from bevlab.sweep.spec import SweepSpec, format_value
 from bevlab.sweep.storage import open_storage
+
+log = logging.getLogger(__name__)
 
 STALE_INTERVALS = 3
 WORKER_ID = f"{socket.gethostname()}:{os.getpid()}"
@@ -90,7 +93,7 @@ def requeue_stale(study: optuna.Study, interval: float) -> list[int]:
             continue  # another worker got there first
         reason = f"worker {worker or '?'} died (last heartbeat {now - beat:.0f} s ago)"
         study.enqueue_trial(t.params, user_attrs={"retry_of": t.number, "retry_reason": reason})
-        print(f"[sweep] trial {t.number}: {reason}; requeued", flush=True)
+        log.warning("[sweep] trial %d: %s; requeued", t.number, reason)
         out.append(t.number)
     return out
 
@@ -156,7 +159,7 @@ def run_sweep(spec: SweepSpec) -> optuna.Study:
         params = {p.name: p.suggest(trial) for p in spec.params}
         overrides = trial_overrides(spec, params)
         trial.set_user_attr("overrides", overrides)
-        print(f"[sweep] trial {trial.number}: {' '.join(overrides)}", flush=True)
+        log.info("[sweep] trial %d: %s", trial.number, " ".join(overrides))
         with Heartbeat(trial, spec.heartbeat_interval):
             try:
                 return objective_values(trial, runner(trial, overrides, monitor))
@@ -186,7 +189,7 @@ def run_sweep(spec: SweepSpec) -> optuna.Study:
             running = [t.number for t in trials if t.state == TrialState.RUNNING]
             if not running:
                 break
-            print(f"[sweep] budget spent; waiting for running trials {running}", flush=True)
+            log.info("[sweep] budget spent; waiting for running trials %s", running)
             time.sleep(spec.heartbeat_interval)
             continue
         try:
@@ -204,9 +207,7 @@ def run_sweep(spec: SweepSpec) -> optuna.Study:
                     study.enqueue_trial(
                         t.params, user_attrs={"retry_of": n, "retry_reason": "interrupted"}
                     )
-                    print(
-                        f"[sweep] trial {n} interrupted and requeued: rerun to resume", flush=True
-                    )
+                    log.warning("[sweep] trial %d interrupted and requeued: rerun to resume", n)
             raise
     return study
 

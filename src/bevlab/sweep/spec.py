@@ -1,7 +1,7 @@
-"""Sweep specifications: ``sweeps/<name>.yaml``, parsed and checked before any work.
+"""Sweep specifications: ``bevlab/sweep/specs/<name>.yaml``, parsed and checked before any work.
 
 A spec names the base training job (``experiment`` and ``overrides``), the search space
-(``params``: each key is a Hydra override key such as ``optim.lr`` or a config group such as
+(``params``: each key is a Hydra override key such as ``optim.optimizer.lr`` or a config group such as
 ``ablation/offsets``), the ``objective`` (one or more ``{metric, direction}``), the
 ``sampler`` and ``pruner``, the trial budget and the storage. Command-line arguments
 ``key=value`` set spec keys; any other ``key=value`` is a training override added to every
@@ -18,6 +18,8 @@ from typing import Any
 import optuna
 from omegaconf import OmegaConf
 
+# the sweeps bevlab ships (sweep=<name>); sweep=<path.yaml> reads any other file
+SPECS_DIR = Path(__file__).resolve().parent / "specs"
 SPEC_KEYS = {
     "sweep",
     "study_name",

@@ -41,6 +41,8 @@ def open_storage(url: str | None, study_dir: Path) -> optuna.storages.BaseStorag
         return _rdb(url, {"pool_pre_ping": True})
     except Exception as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        if isinstance(e, ImportError) and url and url.startswith("postgresql"):
+            first += " (PostgreSQL storage: pip install 'bevlab[postgres]')"
         raise StorageError(f"storage={shown}: cannot open the Optuna storage: {first}") from e
 
 

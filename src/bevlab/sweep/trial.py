@@ -3,6 +3,7 @@ trial's overrides (compose API), train and evaluate in the trial's run directory
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import optuna
@@ -10,6 +11,8 @@ from omegaconf import OmegaConf
 
 from bevlab.config import check_same_run, compose_config, config_hash
 from bevlab.results import BadMetrics, final_step, read_metrics
+
+log = logging.getLogger(__name__)
 
 
 def compose_train(overrides: list[str]):
@@ -23,7 +26,7 @@ def train_trial(trial: optuna.Trial, overrides: list[str], monitor: str | None) 
     (``PyTorchLightningPruningCallback``) so that the pruner can stop it early."""
     from optuna_integration import PyTorchLightningPruningCallback
 
-    from bevlab.run import train
+    from bevlab.jobs import train
 
     cfg = compose_train(overrides)
     run_dir = Path(cfg.paths.output_dir) / "sweep" / "runs" / config_hash(cfg)
@@ -32,12 +35,12 @@ def train_trial(trial: optuna.Trial, overrides: list[str], monitor: str | None) 
         check_same_run(cfg, run_dir / "config.yaml")
         try:
             done = read_metrics(run_dir / "metrics.json", final_step(cfg))
-            print(f"[sweep] trial {trial.number}: reusing the finished run {run_dir}", flush=True)
+            log.info("[sweep] trial %d: reusing the finished run %s", trial.number, run_dir)
             return done
         except FileNotFoundError:
             pass
         except BadMetrics as e:
-            print(f"[sweep] trial {trial.number}: {e}: training it again", flush=True)
+            log.warning("[sweep] trial %d: %s: training it again", trial.number, e)
     callbacks = []
     if monitor:
         if cfg.trainer.get("curve_every", 0) <= 0:

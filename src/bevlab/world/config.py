@@ -62,13 +62,13 @@ class WorldConfig:
     @classmethod
     def from_dict(cls, d: dict | None) -> WorldConfig:
         """Build from a (possibly partial) nested mapping, e.g. a Hydra node."""
-        return _from_dict(cls, d or {})
+        return from_dict(cls, d or {})
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def _from_dict(kind, d: dict):
+def from_dict(kind, d: dict):
     known = {f.name: f for f in fields(kind)}
     unknown = set(d) - set(known)
     if unknown:
@@ -79,7 +79,7 @@ def _from_dict(kind, d: dict):
     for name, value in d.items():
         default = getattr(kind(), name)
         if is_dataclass(default):
-            kwargs[name] = _from_dict(type(default), dict(value))
+            kwargs[name] = from_dict(type(default), dict(value))
         elif isinstance(default, tuple):
             kwargs[name] = tuple(value)
         else:

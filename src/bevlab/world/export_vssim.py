@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bevlab.data import carla
-from bevlab.data.encodings import atomic_write_bytes, decode_depth, read_png, write_png
+from bevlab.formats import carla
+from bevlab.formats.encodings import atomic_write_bytes, decode_depth, read_png, write_png
 from bevlab.geometry.pose import invert
 from bevlab.world.generate import cache_root, generate
 from bevlab.world.schemes import IGNORE
@@ -102,7 +102,7 @@ def main() -> None:
     import hydra
     from omegaconf import OmegaConf
 
-    @hydra.main(version_base="1.3", config_path="../../../conf", config_name="export_vssim")
+    @hydra.main(version_base="1.3", config_path="../conf", config_name="export_vssim")
     def run(cfg) -> None:
         world = OmegaConf.to_container(cfg.dataset.world, resolve=True)
         out = export(world, cfg.paths.cache_dir, Path(cfg.out), list(cfg.viewpoints), cfg.tags,

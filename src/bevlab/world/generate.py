@@ -9,6 +9,7 @@ datamodule uses.
 
 from __future__ import annotations
 
+import logging
 import multiprocessing as mp
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -23,6 +24,8 @@ from bevlab.world.sequence import render_sequence
 from bevlab.world.spec import DatasetSpec
 from bevlab.world.town import Town
 from bevlab.world.writer import is_complete, write_sequence
+
+log = logging.getLogger(__name__)
 
 
 def _render_town(
@@ -87,12 +90,12 @@ def main() -> None:
     import hydra
     from omegaconf import OmegaConf
 
-    @hydra.main(version_base="1.3", config_path="../../../conf", config_name="generate")
+    @hydra.main(version_base="1.3", config_path="../conf", config_name="generate")
     def run(cfg) -> None:
         spec = DatasetSpec.from_dict(OmegaConf.to_container(cfg.dataset.world, resolve=True))
         root = Path(cfg.root) if cfg.get("root") else cache_root(cfg.paths.cache_dir, spec)
         generate(spec, root, splits=cfg.get("splits"), workers=cfg.workers)
-        print(f"dataset ready: {root}")
+        log.info("dataset ready: %s", root)
 
     run()
 

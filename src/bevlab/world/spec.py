@@ -12,7 +12,7 @@ import json
 from dataclasses import asdict, dataclass, field
 
 from bevlab.geometry import BEVGrid, CameraRig
-from bevlab.world.config import WorldConfig, _from_dict
+from bevlab.world.config import WorldConfig, from_dict
 from bevlab.world.errors import DEPTH_PRESETS, DepthErrorConfig, PseudoLabelConfig
 from bevlab.world.rigs import RigSampler, get_rig
 from bevlab.world.schemes import LabelScheme, get_scheme
@@ -61,16 +61,16 @@ class DatasetSpec:
         d = dict(d or {})
         splits = {k: SplitSpec(**v) for k, v in d.pop("splits", {}).items()} or None
         world = WorldConfig.from_dict(d.pop("world", None))
-        pl = _from_dict(PseudoLabelConfig, dict(d.pop("pseudolabels", None) or {}))
+        pl = from_dict(PseudoLabelConfig, dict(d.pop("pseudolabels", None) or {}))
         rs = d.pop("rig_sampler", None)
-        rs = _from_dict(RigSampler, dict(rs)) if rs else None
+        rs = from_dict(RigSampler, dict(rs)) if rs else None
         known = {f for f in cls.__dataclass_fields__}
         unknown = set(d) - known
         if unknown:
             raise ValueError(
                 f"unknown dataset.world key(s) {sorted(unknown)}; expected {sorted(known)}"
             )
-        spec = _from_dict(cls, {k: v for k, v in d.items()})
+        spec = from_dict(cls, {k: v for k, v in d.items()})
         spec.world, spec.pseudolabels, spec.rig_sampler = world, pl, rs
         if splits is not None:
             spec.splits = splits

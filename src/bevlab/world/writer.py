@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from bevlab.data.encodings import (
+from bevlab.formats.encodings import (
     DEPTH_SCALE,
     atomic_write_bytes,
     encode_depth,

@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from bevlab.geometry import normalise_pixels
-from bevlab.lit.checkpointing import load_prefixed_weights
+from bevlab.models.weights import load_prefixed_weights
 from bevlab.render.density.field import DensityField
 
 
@@ -26,7 +26,7 @@ def load_field_weights(field: nn.Module, path: str | Path, prefix: str = "field.
     if not path.is_file():
         raise FileNotFoundError(
             f"renderer.density.checkpoint: {path} does not exist (train a density field "
-            f"with 'python src/train.py +experiment=density_field', or use a *_bts recipe, "
+            f"with 'bevlab-train +experiment=density_field', or use a *_bts recipe, "
             f"which trains one as its first stage)"
         )
     load_prefixed_weights(

@@ -1,4 +1,0 @@
-# Offline with no key (WANDB_MODE=offline is the Makefile default); online when the user has one.
-_target_: lightning.pytorch.loggers.WandbLogger
-project: bevlab
-offline: true

@@ -1,0 +1,29 @@
+"""Evaluate a checkpoint or a baseline: ``bevlab-eval ckpt_path=... | model=ipm |
+model=depth_unprojection`` (or ``python src/eval.py ...``).
+
+Prints the per-class IoU table of the method next to the two label-free baselines and
+writes ``metrics.json`` into the run directory.
+"""
+
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from bevlab.cli import user_errors_in_one_line
+from bevlab.config import register_resolvers
+
+register_resolvers()
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="eval")
+@user_errors_in_one_line("eval")
+def main(cfg: DictConfig) -> None:
+    from bevlab.jobs import evaluate_job
+
+    evaluate_job(cfg, Path(HydraConfig.get().runtime.output_dir))
+
+
+if __name__ == "__main__":
+    main()

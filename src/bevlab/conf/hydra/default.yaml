@@ -1,0 +1,12 @@
+# Stable run directories: experiment name + the run key (bevlab.config.config_hash of the
+# resolved config, without the keys that only change speed), so that rerunning the same
+# job, however its command is spelt, resumes (checkpoints/last.ckpt) instead of starting
+# over; sweeps and the report name their runs by the same key.
+run:
+  dir: ${paths.output_dir}/${task_name}/${experiment}/${run_key:}
+sweep:
+  dir: ${paths.output_dir}/${task_name}/multirun
+  subdir: ${experiment}/${run_key:}
+job:
+  name: ${task_name}     # the log file: <run dir>/<task_name>.log
+  chdir: false

@@ -1,0 +1,171 @@
+"""The Lightning Trainers of a job, from ``trainer.*``, ``logger`` and ``callbacks``.
+
+``trainer.*`` holds Lightning's own ``Trainer`` arguments (every one is passed on; an
+unknown key is refused by name) beside bevlab's keys (``BEVLAB_KEYS``); the arguments
+bevlab derives from its own keys or the run directory (``OWNED``) are refused there with
+the key to use instead. ``logger`` and ``callbacks`` are named blocks of ``_target_``
+configs (several loggers at once: ``logger=[csv,wandb]``)."""
+
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+
+import lightning as L
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from bevlab.allocator import keep_freed_memory
+from bevlab.lit.callbacks import StepTimer, Visualiser
+from bevlab.lit.checkpointing import AtomicCheckpointIO, LastCheckpoint, SaveOnInterrupt
+from bevlab.lit.curve import LearningCurve
+
+# bevlab's keys in trainer.*: they configure the run, not Lightning's Trainer
+BEVLAB_KEYS = {
+    "ckpt_every": "steps between checkpoints/last.ckpt",
+    "progress_bar": "a Rich progress bar",
+    "threads": "this process' CPU threads",
+    "keep_freed_memory": "the allocator (bevlab.allocator)",
+    "vis_every": "steps between the visualiser's figures",
+    "curve_every": "steps between learning-curve validations",
+    "on_nonfinite": "stop | skip a batch with a non-finite loss",
+}
+# Trainer arguments bevlab sets from its own keys or the run directory
+OWNED = {
+    "callbacks": "the callbacks config group (callbacks=...)",
+    "logger": "the logger config group (logger=...)",
+    "plugins": "bevlab's atomic checkpoint writer",
+    "enable_checkpointing": "checkpoints/last.ckpt every trainer.ckpt_every steps",
+    "default_root_dir": "the run directory",
+    "enable_progress_bar": "trainer.progress_bar",
+    "val_check_interval": "trainer.curve_every",
+    "check_val_every_n_epoch": "trainer.curve_every",
+    "limit_val_batches": "trainer.curve_every and data.curve_samples",
+}
+PLACEMENT = ("accelerator", "devices", "num_nodes", "strategy", "precision", "deterministic")
+
+
+def lightning_args(cfg: DictConfig) -> dict:
+    """``trainer.*`` without bevlab's keys: Lightning ``Trainer`` arguments, checked by
+    name against its signature (ValueError naming the key)."""
+    args = {
+        k: v
+        for k, v in OmegaConf.to_container(cfg.trainer, resolve=True).items()
+        if k not in BEVLAB_KEYS
+    }
+    accepted = set(inspect.signature(L.Trainer.__init__).parameters) - {"self"}
+    for key in args:
+        if key in OWNED:
+            raise ValueError(f"trainer.{key}: set by bevlab from {OWNED[key]}; use that instead")
+        if key not in accepted:
+            raise ValueError(
+                f"trainer.{key}: not an argument of lightning.Trainer nor a bevlab key "
+                f"({', '.join(sorted(BEVLAB_KEYS))}); see Lightning's Trainer API for the "
+                f"others"
+            )
+    return args
+
+
+def placement(cfg: DictConfig) -> dict:
+    """Where and how a job's Trainers run (accelerator, devices, nodes, strategy, precision,
+    determinism): the same for fitting and evaluation."""
+    args = lightning_args(cfg)
+    return {k: args[k] for k in PLACEMENT if k in args}
+
+
+def configure_process(trainer: DictConfig) -> None:
+    """This process' CPU threads (``trainer.threads``) and allocator
+    (``trainer.keep_freed_memory``: ``bevlab.allocator``); speed only, never results."""
+    torch.set_num_threads(trainer.get("threads", torch.get_num_threads()))
+    if trainer.get("keep_freed_memory", False):
+        keep_freed_memory()
+
+
+def learning_curve(cfg: DictConfig, run_dir: Path) -> LearningCurve | None:
+    """The run's learning curve (``bevlab.lit.curve``): BEV jobs with
+    ``trainer.curve_every`` > 0; None otherwise."""
+    every = cfg.trainer.get("curve_every", 0)
+    if cfg.mode == "density" or not every:
+        return None
+    return LearningCurve(
+        run_dir / "curve.json", every, cfg.data.get("curve_samples"), cfg.trainer.max_steps
+    )
+
+
+def build_loggers(cfg: DictConfig, run_dir: Path) -> list:
+    """The loggers of the ``logger`` block (each a ``_target_``, saving into ``run_dir``),
+    with the resolved config logged to each as hyperparameters."""
+    loggers = [
+        instantiate(node, save_dir=str(run_dir))
+        for node in (cfg.get("logger") or {}).values()
+        if node is not None
+    ]
+    hparams = OmegaConf.to_container(cfg, resolve=True)
+    for logger in loggers:
+        logger.log_hyperparams(hparams)
+    return loggers
+
+
+def build_callbacks(cfg: DictConfig) -> list[L.Callback]:
+    """The callbacks of the ``callbacks`` block (each a ``_target_``)."""
+    return [instantiate(node) for node in (cfg.get("callbacks") or {}).values() if node is not None]
+
+
+def make_trainer(
+    cfg: DictConfig,
+    run_dir: Path,
+    timer: StepTimer,
+    callbacks: list | None = None,
+    curve: LearningCurve | None = None,
+) -> L.Trainer:
+    """The Lightning Trainer of a job: every Lightning argument of ``trainer.*``;
+    ``run_dir/checkpoints/last.ckpt`` every ``trainer.ckpt_every`` steps, when training
+    ends and on SIGTERM / Ctrl-C; the step timer, the visualiser (BEV jobs), a progress
+    bar, the configured loggers and callbacks and ``callbacks`` (e.g. a sweep's pruning);
+    with a ``curve``, validation (of the datamodule's ``curve_set``) every ``curve.every``
+    steps."""
+    last = run_dir / "checkpoints" / "last.ckpt"
+    callbacks = [
+        LastCheckpoint(last, cfg.trainer.ckpt_every),
+        SaveOnInterrupt(last),
+        timer,
+        *build_callbacks(cfg),
+        *(callbacks or []),
+        *([curve] if curve else []),
+    ]
+    if cfg.mode != "density":  # the visualiser draws BEV predictions
+        callbacks.append(Visualiser(str(run_dir), cfg.trainer.get("vis_every", 0)))
+    if cfg.trainer.progress_bar:
+        callbacks.append(L.pytorch.callbacks.RichProgressBar())
+    return L.Trainer(
+        **{
+            "num_sanity_val_steps": 0,
+            "log_every_n_steps": 10,
+            "enable_model_summary": False,
+            **lightning_args(cfg),
+        },
+        val_check_interval=curve.every if curve else None,
+        check_val_every_n_epoch=None,
+        limit_val_batches=1.0 if curve else 0,
+        logger=build_loggers(cfg, run_dir) or False,
+        callbacks=callbacks,
+        enable_progress_bar=cfg.trainer.progress_bar,
+        enable_checkpointing=False,  # LastCheckpoint writes the run's one checkpoint
+        default_root_dir=str(run_dir),
+        plugins=[AtomicCheckpointIO()],
+    )
+
+
+def eval_trainer(cfg: DictConfig, **kwargs) -> L.Trainer:
+    """The Trainer that scores evaluation splits: the job's placement (``placement``); no
+    logger, checkpoint or callback but the progress bar; ``kwargs``: further arguments."""
+    return L.Trainer(
+        **placement(cfg),
+        **kwargs,
+        logger=False,
+        callbacks=[L.pytorch.callbacks.RichProgressBar()] if cfg.trainer.progress_bar else [],
+        enable_progress_bar=cfg.trainer.progress_bar,
+        enable_checkpointing=False,
+        enable_model_summary=False,
+    )

@@ -1,0 +1,135 @@
+"""The jobs package: components from config (a new dataset, the Trainer's arguments,
+loggers and callbacks, the optimiser), the run's records, and the import layering."""
+
+import ast
+import textwrap
+from pathlib import Path
+
+import pytest
+import torch
+
+from bevlab.jobs import check_job
+from bevlab.jobs.fit import StepTimer
+from bevlab.jobs.trainers import make_trainer
+from tests.helpers import smoke_config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_a_datamodule_that_is_not_one_is_refused(tmp_path):
+    from bevlab.data.datamodule import build_datamodule
+
+    cfg = smoke_config(tmp_path, ["+dataset.datamodule.foo=1"])
+    with pytest.raises(Exception, match="foo"):
+        build_datamodule(cfg, "rendbev")
+    cfg = smoke_config(tmp_path, ["dataset.datamodule=null"])
+    with pytest.raises(ValueError, match=r"dataset.datamodule: .* names no datamodule"):
+        build_datamodule(cfg, "rendbev")
+
+
+def test_every_lightning_argument_reaches_the_trainer_and_unknown_ones_are_refused(tmp_path):
+    cfg = smoke_config(
+        tmp_path, ["+trainer.gradient_clip_val=1", "+trainer.accumulate_grad_batches=2"]
+    )
+    check_job(cfg)
+    trainer = make_trainer(cfg, tmp_path, StepTimer())
+    assert trainer.gradient_clip_val == 1 and trainer.accumulate_grad_batches == 2
+    with pytest.raises(
+        ValueError, match=r"trainer.no_such_key: not an argument of lightning.Trainer"
+    ):
+        check_job(smoke_config(tmp_path, ["+trainer.no_such_key=1"]))
+    with pytest.raises(
+        ValueError, match=r"trainer.logger: set by bevlab from the logger config group"
+    ):
+        check_job(smoke_config(tmp_path, ["+trainer.logger=false"]))
+
+
+def test_loggers_and_callbacks_come_from_config_with_the_config_as_hyperparameters(tmp_path):
+    from lightning.pytorch.callbacks import LearningRateMonitor
+    from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+
+    cfg = smoke_config(tmp_path, ["logger=[csv,tensorboard]", "callbacks=lr_monitor"])
+    trainer = make_trainer(cfg, tmp_path, StepTimer())
+    assert [type(lg) for lg in trainer.loggers] == [CSVLogger, TensorBoardLogger]
+    assert any(isinstance(c, LearningRateMonitor) for c in trainer.callbacks)
+    trainer.loggers[0].save()
+    (hparams,) = tmp_path.rglob("hparams.yaml")
+    assert "gradient" not in hparams.read_text() and "dataset:" in hparams.read_text()
+    assert (
+        make_trainer(smoke_config(tmp_path, ["logger=none"]), tmp_path, StepTimer()).loggers == []
+    )
+
+
+def test_the_optimiser_and_schedule_are_partials_of_the_config(tmp_path):
+    from bevlab.jobs import build_task
+
+    cfg = smoke_config(
+        tmp_path,
+        ["optim.optimizer._target_=torch.optim.SGD", "~optim.optimizer.weight_decay",
+         "optim.optimizer.lr=0.5", "optim.scheduler.warmup_fraction=0.5"],
+    )  # fmt: skip
+    opt = build_task(cfg, "rendbev").configure_optimizers()
+    assert isinstance(opt["optimizer"], torch.optim.SGD)
+    # warm-up from 4 % over half of trainer.max_steps (4), then cosine to 0
+    assert opt["optimizer"].param_groups[0]["lr"] == pytest.approx(0.5 * 0.04)
+    with pytest.raises(ValueError, match=r"optim.scheduler.warmup_fraction"):
+        build_task(
+            smoke_config(tmp_path, ["optim.scheduler.warmup_fraction=1.5"]), "rendbev"
+        ).configure_optimizers()
+
+
+def test_the_environment_is_recorded():
+    from bevlab.jobs import environment
+
+    env = environment()
+    assert env["packages"]["torch"] == torch.__version__.split("+")[0] or env["packages"]["torch"]
+    assert env["hardware"]["cpu_cores"] >= 1 and env["python"].count(".") == 2
+    assert env["git_commit"] is None or len(env["git_commit"].split("+")[0]) == 40
+
+
+# bevlab's layers, bottom to top: a module imports from its own layer or lower ones only
+LAYERS = [
+    {"formats", "geometry", "config", "allocator", "lifetime", "run_lock", "results",
+     "utilisation", "visualise", "cli"},
+    {"world"},
+    {"data", "models", "losses", "metrics"},
+    {"render"},
+    {"lit"},
+    {"jobs"},
+    {"report", "sweep", "audit", "bench"},
+]  # fmt: skip
+
+
+def _imports(path: Path):
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("bevlab"):
+            yield node.module, [a.name for a in node.names]
+        elif isinstance(node, ast.Import):
+            yield from ((a.name, []) for a in node.names if a.name.startswith("bevlab"))
+
+
+def test_no_upward_import_and_no_private_name_imported_across_modules():
+    src = ROOT / "src" / "bevlab"
+    layer = {name: i for i, names in enumerate(LAYERS) for name in names}
+    top_level = {p.stem for p in src.iterdir() if p.suffix == ".py" or p.is_dir()}
+    top_level -= {"__init__", "__pycache__", "conf"}
+    assert top_level <= set(layer), f"place {sorted(top_level - set(layer))} in LAYERS"
+    upward, private = [], []
+    for path in src.rglob("*.py"):
+        own = path.relative_to(src).parts[0].removesuffix(".py")
+        if own in ("__init__", "cli"):  # the entry points sit above everything
+            continue
+        for module, names in _imports(path):
+            parts = module.split(".")
+            if len(parts) > 1 and layer.get(parts[1], -1) > layer[own]:
+                upward.append(f"{path.relative_to(src)} -> {module}")
+            private += [
+                f"{path.relative_to(src)}: {module}.{n}" for n in names if n.startswith("_")
+            ]
+    assert not upward and not private, (upward, private)
+
+
+@pytest.mark.parametrize("script", ["train.py", "eval.py", "sweep.py"])
+def test_entry_scripts_are_the_console_scripts(script):
+    text = textwrap.dedent((ROOT / "src" / script).read_text())
+    assert f"from bevlab.cli.{script.removesuffix('.py')} import main" in text
