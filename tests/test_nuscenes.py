@@ -204,6 +204,7 @@ def test_datamodule_splits(nusc_root):
     assert batch["bev_target"].shape == (2, 14, 196, 200) and "tgt_semantics" in batch
 
 
+@pytest.mark.slow  # every nuScenes recipe runs so in tests/test_real_experiments.py (slow)
 def test_recipe_runs_end_to_end_on_the_fixture(nusc_root, tmp_path):
     cmd = [
         sys.executable,

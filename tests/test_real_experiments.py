@@ -1,6 +1,7 @@
 """Every recipe on the real dataset it names, read from tiny fixtures in the native formats
 (nuScenes, KITTI-360) and from the world's VS-Sim export: each runs end to end on the
-smoke profile (slow: ``make test-all``; nuScenes' 5 % recipe also runs in ``make test``)."""
+smoke profile (slow: ``make test-all``; ``make test`` trains the density field on the
+nuScenes fixture and reads both fixtures)."""
 
 import shutil
 from pathlib import Path

@@ -54,7 +54,7 @@ import torch
 import torch.nn.functional as F
 
 from bevlab.allocator import keep_freed_memory, release_freed_memory
-from bevlab.formats.encodings import atomic_write_bytes
+from bevlab.formats.files import atomic_write_bytes
 from bevlab.geometry import BEVGrid, CameraMount, intrinsics_from_hfov
 
 

@@ -107,7 +107,7 @@ def test_sigterm_and_ctrl_c_save_a_checkpoint(tmp_path, sig, code, word):
 WRITER = """
 import json, sys
 from pathlib import Path
-from bevlab.formats.encodings import atomic_write_bytes  # what bevlab.jobs.records.write_json calls
+from bevlab.formats.files import atomic_write_bytes  # what bevlab.jobs.records.write_json calls
 path = Path(sys.argv[1])
 big = {f"k{i}": [float(j) for j in range(200)] for i in range(2000)}
 print("ready", flush=True)

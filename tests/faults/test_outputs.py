@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from bevlab.formats.encodings import DiskFullError, atomic_write_bytes
+from bevlab.formats.files import DiskFullError, atomic_write_bytes
 from bevlab.jobs import train
 from tests.helpers import run_script, smoke_config
 

@@ -186,7 +186,7 @@ def markdown(res: dict) -> str:
 
 @user_errors_in_one_line("calibration")
 def main(argv: list[str]) -> int:
-    from bevlab.formats.encodings import atomic_write_bytes
+    from bevlab.formats.files import atomic_write_bytes
     from bevlab.jobs import configure_process
 
     cfg = compose_config("calibration", argv)

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from bevlab.audit.landing import CATEGORIES
-from bevlab.formats.encodings import atomic_write_bytes
+from bevlab.formats.files import atomic_write_bytes
 
 
 def _clean(x):

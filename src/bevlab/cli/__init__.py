@@ -15,7 +15,7 @@ import os
 import sys
 from collections.abc import Callable
 
-from bevlab.formats.encodings import DiskFullError
+from bevlab.formats.files import DiskFullError
 from bevlab.run_lock import RunDirLocked
 
 USER_ERRORS = (ValueError, FileNotFoundError, DiskFullError, RunDirLocked)

@@ -22,7 +22,8 @@ import numpy as np
 import torch
 from PIL import Image
 
-from bevlab.formats.encodings import atomic_write_bytes, read_png
+from bevlab.formats.encodings import read_png
+from bevlab.formats.files import atomic_write_bytes
 
 FORMATS = ("png_uint16", "npy_float16")
 

@@ -49,7 +49,8 @@ from bevlab.data.lidar import frame_depth, lidar_frames
 from bevlab.data.nuscenes import PON_CLASSES, NuScenesIndex, missing_dataset, not_found
 from bevlab.data.prepare_depth import load_metric3d, predict_depth
 from bevlab.data.prepare_pv import PVFrame, check_class_map, import_pv
-from bevlab.formats.encodings import atomic_write_bytes, read_rgb, write_png
+from bevlab.formats.encodings import read_rgb, write_png
+from bevlab.formats.files import atomic_write_bytes
 from bevlab.lifetime import die_with_parent
 from bevlab.world.schemes import SKYEYE_CLASSES
 

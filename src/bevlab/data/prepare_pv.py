@@ -28,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from bevlab.data.pv_labels import multiclass_lut, multilabel_lut, read_class_map
-from bevlab.formats.encodings import atomic_write_bytes, read_png
+from bevlab.formats.encodings import read_png
+from bevlab.formats.files import atomic_write_bytes
 
 DRIVE = re.compile(r"\d{4}_\d{2}_\d{2}_drive_\d{4}_sync")
 CAMERA = re.compile(r"image_\d{2}")

@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 from lightning.pytorch.utilities import rank_zero_only
 
-from bevlab.formats.encodings import atomic_write_bytes
+from bevlab.formats.files import atomic_write_bytes
 
 PACKAGES = (
     "bevlab",

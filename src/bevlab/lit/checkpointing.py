@@ -33,7 +33,7 @@ import torch
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
-from bevlab.formats.encodings import DiskFullError
+from bevlab.formats.files import DiskFullError
 
 log = logging.getLogger(__name__)
 

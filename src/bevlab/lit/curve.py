@@ -22,7 +22,7 @@ from pathlib import Path
 import lightning as L
 from lightning.pytorch.utilities import rank_zero_only
 
-from bevlab.formats.encodings import atomic_write_bytes
+from bevlab.formats.files import atomic_write_bytes
 
 
 def plateau_gain(points: list[dict], max_steps: int) -> float | None:

@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from torchmetrics import MeanAbsolutePercentageError, MeanMetric, MeanSquaredError
 
 from bevlab.data.collate import report_skipped
-from bevlab.formats.encodings import atomic_write_bytes
+from bevlab.formats.files import atomic_write_bytes
 from bevlab.geometry import normalise_pixels, pixel_grid
 from bevlab.lit.checkpointing import RandomStateInCheckpoint
 from bevlab.lit.schedule import (

@@ -23,7 +23,7 @@ import torch.distributed as dist
 from torch import nn
 
 from bevlab.data.collate import report_skipped
-from bevlab.formats.encodings import atomic_write_bytes
+from bevlab.formats.files import atomic_write_bytes
 from bevlab.metrics import MaskedIoU, SequenceCounts, confusion_counts
 
 

@@ -24,7 +24,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from bevlab.config import config_hash
-from bevlab.formats.encodings import atomic_write_bytes
+from bevlab.formats.files import atomic_write_bytes
 from bevlab.jobs import environment
 from bevlab.report.tables import Run, Table, seeded
 from bevlab.results import BadMetrics, final_step, read_metrics

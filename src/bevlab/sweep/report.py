@@ -12,7 +12,7 @@ from pathlib import Path
 import optuna
 from optuna.trial import TrialState
 
-from bevlab.formats.encodings import atomic_write_bytes
+from bevlab.formats.files import atomic_write_bytes
 from bevlab.sweep.spec import SweepSpec
 
 SHOWN_METRICS = ("val/mIoU", "val/mIoU_objects", "time/step")

@@ -48,12 +48,13 @@ def open_storage(url: str | None, study_dir: Path) -> optuna.storages.BaseStorag
 
 def _rdb(url: str, engine_kwargs: dict, attempts: int = 5) -> RDBStorage:
     """RDBStorage, retried: workers started together on an empty database race to create
-    its tables, and all but one fail once (e.g. PostgreSQL's duplicate type names)."""
+    its tables, and all but one fail once (e.g. PostgreSQL's duplicate type names, an
+    IntegrityError or ProgrammingError); any other error (no driver, no server) at once."""
+    from sqlalchemy.exc import IntegrityError, ProgrammingError
+
     for _ in range(attempts - 1):
         try:
             return RDBStorage(url, engine_kwargs=engine_kwargs)
-        except ImportError:
-            raise
-        except Exception:
+        except (IntegrityError, ProgrammingError):
             time.sleep(0.5 + random.random())
     return RDBStorage(url, engine_kwargs=engine_kwargs)

@@ -17,7 +17,8 @@ import numpy as np
 import torch
 
 from bevlab.formats import carla
-from bevlab.formats.encodings import atomic_write_bytes, decode_depth, read_png, write_png
+from bevlab.formats.encodings import decode_depth, read_png, write_png
+from bevlab.formats.files import atomic_write_bytes
 from bevlab.geometry.pose import invert
 from bevlab.world.generate import cache_root, generate
 from bevlab.world.schemes import IGNORE

@@ -15,12 +15,12 @@ from pathlib import Path
 
 from bevlab.formats.encodings import (
     DEPTH_SCALE,
-    atomic_write_bytes,
     encode_depth,
     encode_multilabel,
     encode_occupancy,
     write_png,
 )
+from bevlab.formats.files import atomic_write_bytes
 from bevlab.world.sequence import RenderedSequence
 from bevlab.world.spec import FORMAT_VERSION, DatasetSpec
 
