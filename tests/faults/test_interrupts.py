@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import lightning as L
 import pytest
 import torch
 
@@ -84,12 +85,40 @@ def test_sigkill_then_rerun_continues_and_matches_an_uninterrupted_run(tmp_path)
         assert a[k] == b[k], f"{k}: uninterrupted {a[k]} vs resumed {b[k]}"
 
 
+class SigtermAt(L.Callback):
+    """Sends this process SIGTERM after a training step, as a cluster's scheduler would."""
+
+    def __init__(self, step: int):
+        self.step = step
+
+    def on_train_batch_end(self, trainer, *args):
+        if trainer.global_step == self.step:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+
+def test_sigterm_saves_a_checkpoint_and_the_rerun_resumes(tmp_path, caplog):
+    """In process (the command line's exit 143 is this SystemExit): bevlab's own handler
+    notes the signal, training stops at that step's end with last.ckpt saved, and the same
+    job resumes from it to its last step."""
+    from bevlab.jobs import train
+    from tests.helpers import smoke_config
+
+    run = tmp_path / "run"
+    run.mkdir()
+    cfg = smoke_config(tmp_path, ["trainer.max_steps=8", "trainer.ckpt_every=100"])
+    with pytest.raises(SystemExit) as stop:
+        train(cfg, run, callbacks=[SigtermAt(3)])
+    assert stop.value.code == 143 and "rerun the same command to resume" in caplog.text
+    step = int(caplog.text.split("SIGTERM at step ")[1].split(":")[0])
+    assert step in (3, 4)  # the step's end, or the next one's (the callbacks' order)
+    assert torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)["global_step"] == step
+    assert not (run / "metrics.json").exists()
+    assert train(cfg, run)["step"] == 8
+
+
+@pytest.mark.slow  # two training processes; the in-process test above covers the handler
 @pytest.mark.parametrize(
-    "sig, code, word",
-    [
-        (signal.SIGTERM, 143, "SIGTERM"),
-        pytest.param(signal.SIGINT, 1, "interrupt", marks=pytest.mark.slow),
-    ],
+    "sig, code, word", [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 1, "interrupt")]
 )
 def test_sigterm_and_ctrl_c_save_a_checkpoint(tmp_path, sig, code, word):
     out = tmp_path / "term"
