@@ -133,3 +133,28 @@ def test_no_upward_import_and_no_private_name_imported_across_modules():
 def test_entry_scripts_are_the_console_scripts(script):
     text = textwrap.dedent((ROOT / "src" / script).read_text())
     assert f"from bevlab.cli.{script.removesuffix('.py')} import main" in text
+
+
+def test_class_weights_can_be_counted_on_the_rendered_pixels(tmp_path):
+    """loss.count_on=rendered counts only the target pixels the renderer puts on the grid:
+    fewer pixels than every PV pixel, and no sky (which never renders into the BEV)."""
+    from bevlab.data.datamodule import bev_grid, build_datamodule
+    from bevlab.jobs import build_task, estimate_class_weights
+    from bevlab.jobs.fit import training_targets
+
+    cfg = smoke_config(tmp_path)
+    dm = build_datamodule(cfg, "rendbev")
+    dm.prepare_data()
+    dm.setup("fit")
+    task = build_task(cfg, "rendbev")
+    sample = dm.train_set[0]
+    t_pv, v_pv = training_targets(task, sample, "pv")
+    t_r, v_r = training_targets(task, sample, "rendered", bev_grid(cfg))
+    assert 0 < v_r.sum() < v_pv.sum()
+    pv = estimate_class_weights(task, dm, tmp_path, max_samples=4)["bce"]["pos_weight"]
+    ren = estimate_class_weights(
+        task, dm, tmp_path, max_samples=4, count_on="rendered", grid=bev_grid(cfg)
+    )["bce"]["pos_weight"]
+    assert pv != ren and task.loss_terms["bce"].pos_weight.tolist() == ren
+    with pytest.raises(ValueError, match=r"loss.count_on: expected one of \('pv', 'rendered'\)"):
+        estimate_class_weights(task, dm, tmp_path, count_on="bev")

@@ -142,7 +142,9 @@ def run_audit(cfg: DictConfig, out_dir: Path, progress: bool = True) -> dict:
     task = build_task(stage, "rendbev")
     task.eval()
     dm.setup("fit")
-    weights = estimate_class_weights(task, dm, out_dir)
+    weights = estimate_class_weights(
+        task, dm, out_dir, count_on=stage.loss.get("count_on", "pv"), grid=grid
+    )
     output = getattr(task.renderer, "output", "logits")
     s = task.ray_stride
 

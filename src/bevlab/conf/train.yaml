@@ -23,7 +23,9 @@ seed: 0
 model:
   compile: false         # torch.compile the network's forward in place (see README, Performance)
 loss:
-  compile: true          # torch.compile each loss term (fused elementwise kernels; see README, Performance)
+  compile: true          # torch.compile each loss term (fused elementwise kernels; see docs/performance.md)
+  count_on: pv           # class weights counted on every PV pixel of the targets (the thesis) |
+                         # rendered: only on the pixels the renderer puts on the BEV grid
 optim:                   # partials: the task gives the parameters, and the optimiser and
   optimizer:             # trainer.max_steps (total_steps) to the scheduler
     _target_: torch.optim.AdamW

@@ -14,6 +14,9 @@ from bevlab.data.synthetic import TargetConfig, check_label_fraction
 from bevlab.jobs.build import build_loss_terms, build_optimiser, build_renderer, motion_setup
 from bevlab.jobs.trainers import lightning_args
 
+# what the class weights are counted on (loss.count_on; bevlab.jobs.fit.training_targets)
+COUNT_ON = ("pv", "rendered")
+
 
 def check_job(cfg: DictConfig) -> None:
     """Fail before any work (no dataset generated, no model built) on impossible values,
@@ -43,8 +46,9 @@ def check_job(cfg: DictConfig) -> None:
     for key, allowed in (
         ("data.on_error", ("stop", "skip")),
         ("trainer.on_nonfinite", ("stop", "skip")),
+        ("loss.count_on", COUNT_ON),
     ):
-        value = OmegaConf.select(cfg, key, default="stop")
+        value = OmegaConf.select(cfg, key, default=allowed[0])  # unset: the default
         if value not in allowed:
             raise ValueError(f"{key}: expected one of {allowed}, got '{value}'")
     if not cfg.get("loss", {}).get("terms"):

@@ -13,9 +13,11 @@ import torch
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import DictConfig
 
-from bevlab.data.datamodule import BEVDataModule, build_datamodule
+from bevlab.data.collate import collate
+from bevlab.data.datamodule import BEVDataModule, bev_grid, build_datamodule
+from bevlab.geometry import BEVGrid
 from bevlab.jobs.build import build_density_task, build_task
-from bevlab.jobs.checks import check_trained, check_training_split
+from bevlab.jobs.checks import COUNT_ON, check_trained, check_training_split
 from bevlab.jobs.evaluation import evaluate_bev, evaluate_density
 from bevlab.jobs.records import environment, peak_memory, write_json
 from bevlab.jobs.summary import print_depth_table, print_iou_table
@@ -26,11 +28,41 @@ from bevlab.lit.task import BEVTask
 from bevlab.losses import count_multiclass, count_multilabel
 
 
+def training_targets(
+    task: BEVTask, sample: dict, count_on: str, grid: BEVGrid | None = None
+) -> tuple:
+    """The targets and valid mask of one training sample that the class weights count:
+    its BEV labels (supervised modes); in RendBEV, the PV labels of its target frames,
+    every pixel (``pv``, the thesis' count, sky included) or only those the renderer
+    puts on the BEV grid (``rendered``: the pixels the loss reads, through
+    ``BEVTask.supervised_pixels`` on a zero BEV of ``grid``; its validity is geometry
+    alone)."""
+    if task.mode != "rendbev":
+        return sample["bev_target"][None], sample["bev_valid"][None]
+    if count_on == "pv":
+        return sample["tgt_semantics"], sample["tgt_valid"]
+    batch = collate([sample])
+    bev = torch.zeros(1, task.num_classes, *grid.shape)
+    with torch.no_grad():
+        _, target, valid = task.supervised_pixels(batch, bev)
+    return target, valid
+
+
 def estimate_class_weights(
-    task: BEVTask, dm: BEVDataModule, run_dir: Path, max_samples: int = 64
+    task: BEVTask,
+    dm: BEVDataModule,
+    run_dir: Path,
+    max_samples: int = 64,
+    count_on: str = "pv",
+    grid: BEVGrid | None = None,
 ) -> dict:
     """Count positives/negatives (multilabel) or class frequencies (multiclass) of the
-    training targets once before fit, set them on the loss terms, save them."""
+    training targets (``training_targets``; ``loss.count_on``, ``rendered`` on ``grid``)
+    once before fit, set them on the loss terms, save them."""
+    if count_on not in COUNT_ON:
+        raise ValueError(f"loss.count_on: expected one of {COUNT_ON}, got '{count_on}'")
+    if count_on == "rendered" and grid is None:
+        raise ValueError("loss.count_on=rendered: counting the rendered pixels needs the grid")
     ds = dm.train_set
     idx = torch.linspace(0, len(ds) - 1, min(max_samples, len(ds))).long().tolist()
     pos = neg = counts = None
@@ -38,11 +70,7 @@ def estimate_class_weights(
         s = ds[i]
         if "skipped" in s:
             continue
-        t, v = (
-            (s["tgt_semantics"], s["tgt_valid"])
-            if task.mode == "rendbev"
-            else (s["bev_target"][None], s["bev_valid"][None])
-        )
+        t, v = training_targets(task, s, count_on, grid)
         if task.multilabel:
             p, n = count_multilabel(t, v)
             pos, neg = (p, n) if pos is None else (pos + p, neg + n)
@@ -105,7 +133,9 @@ def train_stage(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -
         task, weights = build_density_task(cfg), None
     else:
         task = build_task(cfg, cfg.mode, init_ckpt=cfg.get("init_ckpt"))
-        weights = estimate_class_weights(task, dm, run_dir)
+        weights = estimate_class_weights(
+            task, dm, run_dir, count_on=cfg.loss.get("count_on", "pv"), grid=bev_grid(cfg)
+        )
     timer = StepTimer()
     curve = learning_curve(cfg, run_dir)
     trainer = make_trainer(cfg, run_dir, timer, callbacks, curve)

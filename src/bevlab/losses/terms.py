@@ -16,8 +16,9 @@ from torch import nn
 def count_multilabel(
     targets: torch.Tensor, valid: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Positives and negatives per class (C,) of multilabel targets (B, C, ...) under valid (B, ...)."""
-    v = valid.unsqueeze(1)
+    """Positives and negatives per class (C,) of multilabel targets (B, C, ...) under valid
+    (B, ...) or a valid mask per class (B, C, ...)."""
+    v = valid if valid.dim() == targets.dim() else valid.unsqueeze(1)
     pos = (targets & v).transpose(0, 1).flatten(1).sum(1).double()
     neg = (~targets & v).transpose(0, 1).flatten(1).sum(1).double()
     return pos, neg
