@@ -49,3 +49,22 @@ def refused(capsys, argv: list[str], pattern: str) -> str:
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and re.search(pattern, err), err
     return err
+
+
+def run_entry(entry: str, args: list[str], monkeypatch, capsys) -> tuple[int, str]:
+    """``bevlab-<entry> <args>`` in this process, as its console script calls it (its Hydra
+    main reads ``sys.argv``): the exit status and stderr. ``tests/test_packaging.py`` runs
+    the installed scripts themselves."""
+    import importlib
+    import sys
+
+    main = importlib.import_module(f"bevlab.cli.{entry}").main
+    monkeypatch.setattr(sys, "argv", [f"bevlab-{entry}", *args])
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    capsys.readouterr()
+    code = 0
+    try:
+        main()
+    except SystemExit as e:
+        code = e.code
+    return code, capsys.readouterr().err

@@ -9,7 +9,7 @@ import torch
 
 from bevlab.cli import user_errors_in_one_line
 from bevlab.jobs import evaluate_job, train
-from tests.helpers import run_script, smoke_config
+from tests.helpers import run_entry, smoke_config
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -137,28 +137,22 @@ def test_nonfinite_loss_skip_counts_it(tmp_path, monkeypatch):
     assert m["nonfinite_skipped"] == 1 and m["step"] == 4
 
 
-def _cli(script, tmp_path, *overrides):
-    return run_script(
-        script,
-        "profile=smoke",
-        f"paths.output_dir={tmp_path}/out",
-        f"paths.cache_dir={tmp_path}/cache",
-        *overrides,
-    )
-
-
 @pytest.mark.parametrize(
-    "script, overrides, message",
+    "entry, overrides, message",
     [
-        ("train.py", ["trainer.max_steps=abc"], "train: trainer.max_steps: expected an integer"),
-        ("eval.py", ["ckpt_path={tmp}"], "eval: ckpt_path: {tmp} is a directory"),
+        ("train", ["trainer.max_steps=abc"], "train: trainer.max_steps: expected an integer"),
+        ("eval", ["ckpt_path={tmp}"], "eval: ckpt_path: {tmp} is a directory"),
     ],
-    ids=["train", "eval"],
 )
-def test_entry_points_say_it_in_one_line_and_exit_2(tmp_path, script, overrides, message):
-    r = _cli(script, tmp_path, *[o.format(tmp=tmp_path) for o in overrides])
-    assert r.returncode == 2, r.stderr[-3000:]
-    assert message.format(tmp=tmp_path) in r.stderr and "Traceback" not in r.stderr
+def test_entry_points_say_it_in_one_line_and_exit_2(
+    tmp_path, monkeypatch, capsys, entry, overrides, message
+):
+    args = ["profile=smoke", f"paths.output_dir={tmp_path}/out",
+            f"paths.cache_dir={tmp_path}/cache", *[o.format(tmp=tmp_path) for o in overrides]]  # fmt: skip
+    code, err = run_entry(entry, args, monkeypatch, capsys)
+    assert code == 2, err[-3000:]
+    assert message.format(tmp=tmp_path) in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "cache").exists(), "work started before the check"
 
 

@@ -13,7 +13,7 @@ import pytest
 
 from bevlab.formats.files import DiskFullError, atomic_write_bytes
 from bevlab.jobs import train
-from tests.helpers import run_script, smoke_config
+from tests.helpers import run_entry, smoke_config
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -33,21 +33,19 @@ def small_disk(path: Path, size: str):
         subprocess.run(["umount", "-l", str(path)], capture_output=True)
 
 
-def test_a_full_disk_at_a_checkpoint_leaves_nothing_and_says_so_in_one_line(tmp_path):
+def test_a_full_disk_at_a_checkpoint_leaves_nothing_and_says_so_in_one_line(
+    tmp_path, monkeypatch, capsys
+):
     # the smoke model's checkpoint is about 37 MB: it cannot fit in 20 MB
     with small_disk(tmp_path / "out", "20m") as out:
-        r = run_script(
-            "train.py",
-            "profile=smoke",
-            "trainer.max_steps=2",
-            f"paths.output_dir={out}",
-            f"paths.cache_dir={ROOT}/data/cache",
-        )
-        assert r.returncode == 2, r.stderr[-3000:]
+        args = ["profile=smoke", "trainer.max_steps=2", f"paths.output_dir={out}",
+                f"paths.cache_dir={ROOT}/data/cache"]  # fmt: skip
+        code, err = run_entry("train", args, monkeypatch, capsys)
+        assert code == 2, err[-3000:]
         (run,) = out.glob("train/rendbev/*")
         line = f"train: {run}/checkpoints: no space left on the device for last.ckpt (needs about "
-        assert line in r.stderr and "MiB free" in r.stderr, r.stderr[-3000:]
-        assert "Traceback" not in r.stderr
+        assert line in err and "MiB free" in err, err[-3000:]
+        assert "Traceback" not in err
         for attempt in ("first", "rerun"):  # the rerun meets the same, not a disk kept full
             assert list((run / "checkpoints").iterdir()) == [], f"{attempt}: a partial checkpoint"
             used = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())

@@ -307,20 +307,28 @@ def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
         md2.split("## Table 3.1")[1].split("## Runs")[0]
         == md.split("## Table 3.1")[1].split("## Runs")[0]
     )
-    # an emptied metrics.json is not a finished run: it is named and trained again (the
-    # run resumes from its last checkpoint, at its final step, and is evaluated anew)
-    emptied = records[0].parent / "metrics.json"
+
+
+@pytest.mark.slow  # two trainings, then one again
+@pytest.mark.parametrize("emptied_run", ["nuscenes_5pct", "vssim_default"])
+def test_a_run_with_bad_metrics_is_trained_again_to_the_same_tables(tmp_path, capsys, emptied_run):
+    """An emptied metrics.json is not a finished run: it is named and trained again (the run
+    resumes from its last checkpoint, at its final step, and is evaluated anew), and the
+    tables are what they were (the curve's plateau mark included)."""
+    args = _smoke_args(tmp_path, "--tables", "3.1,4.2")
+    assert main(args) == 0
+    md = (tmp_path / "reports" / "smoke" / "tables.md").read_text()
+    (emptied,) = (tmp_path / "out" / "report" / "runs").glob(f"{emptied_run}-*/metrics.json")
     emptied.write_text("{}")
+    capsys.readouterr()
     assert main(args) == 0
     out = capsys.readouterr().out
     assert f"bad metrics, trained again: {emptied}: holds no metrics" in out
     assert "1 finished before, 1 to run" in out and "run 1/1 finished" in out
     assert json.loads(emptied.read_text())["step"] == 4
-    md3 = (tmp_path / "reports" / "smoke" / "tables.md").read_text()
-    assert (
-        md3.split("## Table 3.1")[1].split("## Runs")[0]
-        == md2.split("## Table 3.1")[1].split("## Runs")[0]
-    )
+    md2 = (tmp_path / "reports" / "smoke" / "tables.md").read_text()
+    tables = md.split("## Table 3.1")[1].split("## Runs")[0]  # 3.1 and 4.2
+    assert md2.split("## Table 3.1")[1].split("## Runs")[0] == tables
 
 
 def test_a_failed_run_is_reported_and_the_matrix_goes_on(tmp_path):
