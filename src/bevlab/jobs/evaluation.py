@@ -50,12 +50,10 @@ def predict(
     C, ml = len(cfg.dataset.class_names), cfg.dataset.multilabel
     baselines = LabelFreeBaselines(bev_grid(cfg), C, ml, cfg.eval.unproj_coarse)
     model = copy.deepcopy(task.model) if task else None
-    loader = dm.split_dataloader(split)
-    shown = [b for b, _ in zip(loader, range(batches))]
-    preds = eval_trainer(cfg, limit_predict_batches=batches).predict(
-        MethodPredictions(model, baselines), dataloaders=loader
+    out = eval_trainer(cfg, limit_predict_batches=batches).predict(
+        MethodPredictions(model, baselines), dataloaders=dm.split_dataloader(split)
     )
-    return shown, preds
+    return [b for b, _ in out], [p for _, p in out]
 
 
 def evaluate(

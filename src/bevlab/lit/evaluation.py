@@ -37,20 +37,18 @@ def method_logits(model: nn.Module | None, baselines: nn.Module, batch: dict) ->
 
 
 class MethodPredictions(L.LightningModule):
-    """The BEV logits of ``model`` (if any) and of the ``baselines`` for each batch of the
-    predict loop, returned on the CPU as float32 (``method_logits``: what ``SplitEvaluation``
-    scores), for figures."""
+    """For each batch of the predict loop: the batch and the BEV logits of ``model`` (if
+    any) and of the ``baselines`` (``method_logits``: what ``SplitEvaluation`` scores), all
+    returned on the CPU (logits as float32), for figures."""
 
     def __init__(self, model: nn.Module | None, baselines: nn.Module):
         super().__init__()
         self.model, self.baselines = model, baselines
 
-    def predict_step(self, batch: dict, batch_idx: int) -> dict[str, torch.Tensor]:
-        if not batch["meta"]:
-            return {}
-        return {
-            k: v.float().cpu() for k, v in method_logits(self.model, self.baselines, batch).items()
-        }
+    def predict_step(self, batch: dict, batch_idx: int) -> tuple[dict, dict[str, torch.Tensor]]:
+        logits = method_logits(self.model, self.baselines, batch) if batch["meta"] else {}
+        cpu = {k: v.cpu() if torch.is_tensor(v) else v for k, v in batch.items()}
+        return cpu, {k: v.float().cpu() for k, v in logits.items()}
 
 
 class SplitEvaluation(L.LightningModule):
