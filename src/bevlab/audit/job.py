@@ -38,6 +38,7 @@ from bevlab.jobs import (
     check_job,
     estimate_class_weights,
     field_dir,
+    label_free_baselines,
     stage_config,
 )
 from bevlab.metrics import MaskedIoU
@@ -267,7 +268,7 @@ def _optimum(stage, task, dm, a, refs: list, loader, bar) -> dict:
         lambda step, loss: bar.advance(job),
     )  # fmt: skip
     eval_set = dm.make_split(a.split, TargetConfig(offsets=(0,), depth_source="pred"), train=False)
-    baselines = LabelFreeBaselines(grid, C, ml, stage.eval.unproj_coarse)
+    baselines = label_free_baselines(stage)
     meters = {k: MaskedIoU(C, ml) for k in ("optimum", *baselines.names)}
     predicted = torch.zeros(C, dtype=torch.float64)
     true = torch.zeros(C, dtype=torch.float64)

@@ -80,7 +80,7 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
                 f"eval.viewpoints: {type(self).__name__} has no other viewpoint (the "
                 f"synthetic world renders them, VS-Sim holds 8)"
             )
-        self.grid, self.viewpoint = grid, viewpoint
+        self.grid = grid
         if mode not in MODES:
             raise ValueError(f"mode: expected one of {MODES}, got '{mode}'")
         if batch_size < 1:

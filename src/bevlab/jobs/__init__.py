@@ -17,7 +17,13 @@ from bevlab.jobs.build import (
     build_task,
 )
 from bevlab.jobs.checks import check_job
-from bevlab.jobs.evaluation import evaluate, evaluate_job, flat_metrics, predict
+from bevlab.jobs.evaluation import (
+    evaluate,
+    evaluate_job,
+    flat_metrics,
+    label_free_baselines,
+    predict,
+)
 from bevlab.jobs.fit import estimate_class_weights, train_stage
 from bevlab.jobs.records import environment, peak_memory
 from bevlab.jobs.stages import field_dir, pretrain_dir, stage_config, train
@@ -39,6 +45,7 @@ __all__ = [
     "evaluate_job",
     "field_dir",
     "flat_metrics",
+    "label_free_baselines",
     "peak_memory",
     "predict",
     "pretrain_dir",

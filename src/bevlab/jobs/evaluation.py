@@ -41,17 +41,21 @@ def run_predict(cfg: DictConfig, module: L.LightningModule, loader) -> None:
         torch.multiprocessing.set_sharing_strategy(before)
 
 
+def label_free_baselines(cfg: DictConfig) -> LabelFreeBaselines:
+    """IPM and depth unprojection on the dataset's grid and classes (``eval.unproj_coarse``)."""
+    C, ml = len(cfg.dataset.class_names), cfg.dataset.multilabel
+    return LabelFreeBaselines(bev_grid(cfg), C, ml, cfg.eval.unproj_coarse)
+
+
 def predict(
     cfg: DictConfig, dm: BEVDataModule, task: BEVTask | None, split: str = "val", batches: int = 1
 ) -> tuple[list[dict], list[dict[str, torch.Tensor]]]:
     """The first ``batches`` batches of a split and, for each, the BEV logits of the model
     (``model``, if any) and of the baselines, predicted in Lightning's predict loop on the
     job's placement (the figures' predictions are what ``evaluate`` scores)."""
-    C, ml = len(cfg.dataset.class_names), cfg.dataset.multilabel
-    baselines = LabelFreeBaselines(bev_grid(cfg), C, ml, cfg.eval.unproj_coarse)
     model = copy.deepcopy(task.model) if task else None
     out = eval_trainer(cfg, limit_predict_batches=batches).predict(
-        MethodPredictions(model, baselines), dataloaders=dm.split_dataloader(split)
+        MethodPredictions(model, label_free_baselines(cfg)), dataloaders=dm.split_dataloader(split)
     )
     return [b for b, _ in out], [p for _, p in out]
 
@@ -63,7 +67,7 @@ def evaluate(
     method ``iou``, ``miou``, ``miou_present`` (``MaskedIoU``) and ``sequences``, the
     counts per sequence (``SequenceCounts``)."""
     C, ml = len(cfg.dataset.class_names), cfg.dataset.multilabel
-    baselines = LabelFreeBaselines(bev_grid(cfg), C, ml, cfg.eval.unproj_coarse)
+    baselines = label_free_baselines(cfg)
     with tempfile.TemporaryDirectory(prefix="bevlab-eval-") as tmp:
         out = Path(tmp) / "results.json"
         # a copy: the predict loop moves its module to the devices and into eval mode

@@ -107,6 +107,7 @@ def environment() -> dict:
         "hardware": {
             "cpu": cpu_model(),
             "cpu_cores": os.cpu_count(),
+            "machine": platform.machine(),
             "gpus": gpus,
             "cuda": torch.version.cuda if gpus else None,
         },

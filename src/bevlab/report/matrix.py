@@ -13,8 +13,6 @@ peak resident memory of the child and the hardware.
 from __future__ import annotations
 
 import json
-import os
-import platform
 import subprocess
 import sys
 import time
@@ -144,12 +142,10 @@ def plan(
 
 
 def hardware() -> str:
-    import torch
-
-    cpu = f"{os.cpu_count()} CPU cores ({platform.machine()})"
-    if torch.cuda.is_available():
-        return f"{torch.cuda.get_device_name(0)}, {cpu}"
-    return cpu
+    """The runs table's one-line summary of ``environment()``'s hardware."""
+    hw = environment()["hardware"]
+    cpu = f"{hw['cpu_cores']} CPU cores ({hw['machine']})"
+    return f"{hw['gpus'][0]}, {cpu}" if hw["gpus"] else cpu
 
 
 def execute(job: Job) -> dict:
