@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
+from hydra.errors import InstantiationException
 
 from bevlab.config import register_resolvers
 from bevlab.jobs import build_datamodule, train
@@ -141,8 +142,10 @@ def test_every_experiment_composes(name):
         cfg = compose("train", overrides=[f"+experiment={name}", "profile=smoke"])
     assert cfg.experiment == name
     # the thesis' recipes default to the real datasets; only bevlab's motion study (it needs a
-    # world whose objects can be frozen) is synthetic-only
-    assert cfg.dataset.kind in ("nuscenes", "kitti360", "vssim") or name.startswith("motion_")
+    # world whose objects can be frozen) and the objects study (its default row is the motion
+    # study's plain run) are synthetic-only
+    studies = ("motion_", "rendbev_plus_")
+    assert cfg.dataset.kind in ("nuscenes", "kitti360", "vssim") or name.startswith(studies)
 
 
 def test_real_dataset_missing_says_what_to_do(tmp_path):
@@ -249,13 +252,26 @@ def test_motion_strategy_is_checked_before_work(shared):
         train(_cfg(shared / "m", ["+motion=mask", "motion.strategy=spin"]), shared / "m")
     with pytest.raises(ValueError, match="followed by the depth renderer only"):
         train(_cfg(shared / "m", ["+motion=flow", "renderer=volumetric_step"]), shared / "m")
+    with pytest.raises(ValueError, match="renderer.segments"):
+        train(_cfg(shared / "m", ["+motion=flow", "renderer=depth_objects"]), shared / "m")
+    with pytest.raises(ValueError, match="motion.dynamic_classes: none of"):
+        train(
+            _cfg(shared / "m", ["+motion=flow_gated", "motion.dynamic_classes=[ufo]"]), shared / "m"
+        )
+    # the nested component's own error, in Hydra's, with its key (full_key: renderer.segments)
+    with pytest.raises(InstantiationException, match=r"renderer.segments.extent_m: \['ufo'\]"):
+        train(
+            _cfg(shared / "m", ["renderer=depth_objects", "+dataset.object_extent_m.ufo=1"]),
+            shared / "m",
+        )
     assert not list((shared / "m").glob("**/checkpoints"))
 
 
-def test_rendbev_with_bev_flow_trains_the_flow_head(shared):
-    run = shared / "flow"
+@pytest.mark.parametrize("motion", ["flow", "flow_gated"])
+def test_rendbev_with_bev_flow_trains_the_flow_head(shared, motion):
+    run = shared / motion
     run.mkdir()
-    cfg = _cfg(run, ["+motion=flow"])
+    cfg = _cfg(run, [f"+motion={motion}"])
     m = train(cfg, run)
     assert m["step"] == 4 and 0.0 <= m["val/mIoU"] <= 1.0
     state = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)["state_dict"]
@@ -269,8 +285,9 @@ def test_rendbev_with_bev_flow_trains_the_flow_head(shared):
         [],  # depth renderer
         ["+motion=flow", "dataset=synthetic_nuscenes"],  # the renderer follows the BEV flow
         ["+experiment=kitti360_1pct_bts", "dataset=synthetic_kitti360"],  # through a field
+        ["renderer=depth_objects"],  # the renderer reads the PV targets
     ],
-    ids=["depth", "flow", "bts"],
+    ids=["depth", "flow", "bts", "objects"],
 )
 def test_visualiser_renders_with_every_input_the_renderer_reads(shared, overrides):
     run = shared / f"vis_{len(overrides)}_{overrides[0][1:6] if overrides else 'depth'}"

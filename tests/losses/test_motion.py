@@ -97,3 +97,15 @@ def test_flow_smoothness_is_zero_for_a_constant_flow():
     f[:, 0, :, 2:] = 1.0  # a step of 1 m/s between columns 1 and 2
     # 4 of the 2 x 4 x 4 differences between neighbouring columns are 1, none between rows
     assert flow_smoothness(f).item() == pytest.approx(4 / 32)
+
+
+def test_dynamic_probability_gates_the_flow_where_a_moving_class_is_predicted():
+    from bevlab.losses.motion import dynamic_probability
+
+    bev = torch.tensor([[2.0, -1.0], [-3.0, 0.5], [0.0, 4.0]]).view(1, 3, 1, 2)  # (1, C, 1, 2)
+    dynamic = torch.tensor([False, True, True])
+    multi = dynamic_probability(bev, dynamic, multilabel=True)
+    assert multi.shape == (1, 1, 1, 2)
+    assert torch.allclose(multi.flatten(), torch.tensor([0.0, 4.0]).sigmoid())  # the largest
+    single = dynamic_probability(bev, dynamic, multilabel=False)
+    assert torch.allclose(single.flatten(), 1 - bev.softmax(1)[0, 0].flatten())  # the mass

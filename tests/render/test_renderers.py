@@ -172,3 +172,92 @@ def test_world_occupancy_of_a_wall_equals_depth_rendering_at_the_wall():
     assert err.max() <= slope / GRID.resolution * bin_m + 1e-4
     with pytest.raises(ValueError, match="renderer=volumetric_world"):
         vol(bev, depth, K, T, T_bev_cam)
+
+
+def _face_scene(multilabel: bool):
+    """A level camera whose every pixel sees a vertical face 10 m ahead (x = 10 m, the
+    near edge of a footprint of class 0 reaching to x = 12 m); the left half of the image
+    is labelled class 0 (an object), the right half class 1 (layout)."""
+    B, S, H, W = 1, 1, 6, 8
+    K = intrinsics_from_hfov(60.0, W, H).expand(B, S, 3, 3)
+    T_bev_cam = CameraMount(height=1.5, pitch=0.0).T_bev_cam().expand(B, 4, 4)
+    T = torch.eye(4).expand(B, S, 4, 4)
+    depth = torch.full((B, S, H, W), 10.0)
+    x = GRID.cell_centres()[..., 0]
+    footprint = (x > 10) & (x < 12)
+    bev = torch.stack([footprint, ~footprint]).float()[None] * 10 - 5  # (1, 2, Hb, Wb)
+    ids = torch.ones(B, S, H, W, dtype=torch.long)
+    ids[..., : W // 2] = 0
+    sem = torch.stack([ids == 0, ids == 1], 2) if multilabel else ids
+    return bev, depth, K, T, T_bev_cam, sem, ids
+
+
+@pytest.mark.parametrize("multilabel", [True, False])
+@pytest.mark.parametrize("reduce", ["mean", "max"])
+def test_object_segments_sample_the_footprint_behind_a_visible_face(multilabel, reduce):
+    from bevlab.render.segments import ObjectSegments
+
+    bev, depth, K, T, T_bev_cam, sem, ids = _face_scene(multilabel)
+    plain = DepthRenderer(GRID, multilabel=multilabel)
+    seg = ObjectSegments({"a": 2.0}, ["a", "b"], samples=4, reduce=reduce)
+    aware = DepthRenderer(GRID, multilabel=multilabel, segments=seg)
+    base = plain.render_pixels(bev, depth, K, T, T_bev_cam)
+    px = aware.render_pixels(bev, depth, K, T, T_bev_cam, tgt_semantics=sem)
+    assert torch.equal(px.index, base.index)
+    obj = px.take(ids) == 0
+    # the surface point lies on the footprint's edge (half in, half out: logit 0); the
+    # segment's points (0.25 .. 1.75 m behind it along the ray) are inside the footprint,
+    # the first one's bilinear taps partly in the cell before it on oblique rays
+    assert base.values[0, obj].abs().max() < 1e-4
+    assert (px.values[0, obj] > 4.8).all() and (px.values[1, obj] < -4.4).all()
+    assert torch.equal(px.values[:, ~obj], base.values[:, ~obj])  # layout pixels unchanged
+
+
+def test_object_segments_off_the_grid_and_gradients():
+    from bevlab.render.segments import ObjectSegments
+
+    bev, depth, K, T, T_bev_cam, sem, ids = _face_scene(True)
+    depth[..., 0] = 32.8  # the segment of these pixels leaves the grid (x <= 33 m)
+    depth[..., 1] = 33.0 - 1e-3  # ... at once: they keep their surface point
+    aware = DepthRenderer(GRID, segments=ObjectSegments({"a": 2.0}, ["a", "b"], samples=4))
+    plain = DepthRenderer(GRID)
+    px = aware.render_pixels(bev, depth, K, T, T_bev_cam, tgt_semantics=sem)
+    base = plain.render_pixels(bev, depth, K, T, T_bev_cam)
+    col = px.index % 8
+    # one of four points (32.8 + 0.25 m) is inside: its value alone
+    near_edge = base.values.new_tensor([-5.0, 5.0])[:, None]
+    assert torch.allclose(px.values[:, col == 0], near_edge, atol=1e-4)
+    assert torch.equal(px.values[:, col == 1], base.values[:, col == 1])
+    with pytest.raises(ValueError, match="tgt_semantics"):
+        aware.render_pixels(bev, depth, K, T, T_bev_cam)
+
+    g = BEVGrid(x=(1.0, 9.0), y=(4.0, -4.0), resolution=1.0)
+    K64 = intrinsics_from_hfov(70.0, 6, 4, dtype=torch.float64).expand(1, 1, 3, 3)
+    T_bev_cam64 = CameraMount(height=1.5).T_bev_cam(torch.float64)[None]
+    T64 = torch.eye(4, dtype=torch.float64).expand(1, 1, 4, 4)
+    d64 = torch.rand(1, 1, 4, 6, dtype=torch.float64) * 4 + 2
+    labels = torch.randint(0, 2, (1, 1, 4, 6))
+    b64 = torch.randn(1, 2, *g.shape, dtype=torch.float64, requires_grad=True)
+    for reduce in ("mean", "max"):
+        r = DepthRenderer(
+            g, multilabel=False, segments=ObjectSegments({"a": 1.5}, ["a", "b"], 3, reduce)
+        )
+        f = lambda b, r=r: r(b, d64, K64, T64, T_bev_cam64, tgt_semantics=labels)[0]  # noqa: E731
+        assert torch.autograd.gradcheck(f, (b64,))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"extent_m": {"z": 1.0}}, "not classes"),
+        ({"extent_m": {"a": -1.0}}, "metres >= 0"),
+        ({"samples": 0}, "samples"),
+        ({"reduce": "median"}, "reduce"),
+    ],
+)
+def test_object_segments_refuse_bad_settings(kwargs, match):
+    from bevlab.render.segments import ObjectSegments
+
+    args = {"extent_m": {"a": 1.0}, "class_names": ["a", "b"]} | kwargs
+    with pytest.raises(ValueError, match=match):
+        ObjectSegments(**args)

@@ -376,23 +376,46 @@ def test_bad_arguments_name_the_option(args, message, capsys):
     assert e.value.code == 2 and message in capsys.readouterr().err
 
 
-def _motion_results(objects: dict[str, float]) -> dict:
-    t = tables.by_id("motion")
+def _study_results(table: str, objects: dict[str, float], layout: float = 30.0) -> dict:
+    t = tables.by_id(table)
     rows = []
     for method, obj in objects.items():
-        vals = [obj if c in tables.OBJECTS else 30.0 for _, c in t.columns]
+        vals = [obj if c in tables.OBJECTS else layout for _, c in t.columns]
         rows.append(values.RowValues("", method, "bevlab", vals, sum(vals) / len(vals)))
-    return {"motion": rows}
+    return {table: rows}
 
 
 def test_motion_target_measures_the_recovered_share_or_says_there_is_nothing_to_recover():
-    names = [r.method for r in tables.by_id("motion").rows]  # static, plain, mask, flow
-    m, text = trends.motion_recovered(_motion_results(dict(zip(names, (10, 4, 5, 8)))), "bevlab")
+    names = [r.method for r in tables.by_id("motion").rows]  # static, plain, mask, flow, gated
+
+    def check(objects):
+        return trends.motion_recovered(
+            _study_results("motion", dict(zip(names, objects))), "bevlab"
+        )
+
+    m, text = check((10, 4, 5, 8, 6))
     assert verdict(m) == "holds" and "the better (flow) recovers 67 % of the loss" in text
-    m, text = trends.motion_recovered(_motion_results(dict(zip(names, (10, 4, 5, 6)))), "bevlab")
+    m, text = check((10, 4, 5, 6, 3))
     assert verdict(m) == "does not hold" and "recovers 33 %" in text
-    m, text = trends.motion_recovered(
-        _motion_results(dict(zip(names, (0.5, 0.7, 0.6, 0.1)))), "bevlab"
-    )
+    m, text = check((10, 4, 5, 6, 9))
+    assert verdict(m) == "holds" and "the better (gated flow) recovers 83 %" in text
+    m, text = check((0.5, 0.7, 0.6, 0.1, 0.2))
     assert verdict(m) == "does not hold" and "loses no object IoU to motion here" in text
     assert "nan" not in text
+
+
+def test_objects_target_compares_the_better_option_with_the_default_and_depth_unprojection():
+    names = [r.method for r in tables.by_id("objects").rows]  # unproj, default, objects, weights
+    res = _study_results("objects", dict(zip(names, (3, 5, 8, 6))))
+    m, text = trends.objects_seen(res, "bevlab")
+    assert verdict(m) == "holds" and "the better option: '+ object-aware rendering'" in text
+    m, _ = trends.objects_seen(
+        _study_results("objects", dict(zip(names, (3, 5, 4, 4.5)))), "bevlab"
+    )
+    assert verdict(m) == "does not hold"  # no option beats the default
+    worse_layout = _study_results("objects", dict(zip(names, (3, 5, 8, 6))))
+    best = worse_layout["objects"][2]
+    t = tables.by_id("objects")
+    best.values = [v if c in tables.OBJECTS else 28.0 for v, (_, c) in zip(best.values, t.columns)]
+    m, _ = trends.objects_seen(worse_layout, "bevlab")
+    assert verdict(m) == "does not hold"  # layout 2 points below the default's

@@ -101,8 +101,9 @@ def build_eval_task(cfg: DictConfig, ckpt_path: str) -> BEVTask:
 
 
 def motion_setup(cfg: DictConfig, model=None) -> dict:
-    """BEVTask's arguments of motion-aware RendBEV (``+motion=mask`` or ``+motion=flow``);
-    none without a ``motion`` block. ``model`` None: check the config only."""
+    """BEVTask's arguments of motion-aware RendBEV (``+motion=mask``, ``+motion=flow`` or
+    ``+motion=flow_gated``: the flow gated by ``motion.dynamic_classes``); none without a
+    ``motion`` block. ``model`` None: check the config only."""
     motion = cfg.get("motion")
     if motion is None:
         return {}
@@ -119,6 +120,13 @@ def motion_setup(cfg: DictConfig, model=None) -> dict:
             f"motion.strategy=flow: the BEV flow is followed by the depth renderer only "
             f"(renderer=depth), got renderer._target_={cfg.renderer.get('_target_')}"
         )
+    if cfg.renderer.get("segments") is not None:
+        raise ValueError(
+            "motion.strategy=flow: object-aware rendering (renderer.segments) does not "
+            "follow a BEV flow; use renderer=depth, or +motion=mask with renderer=depth_objects"
+        )
+    gate = motion.get("dynamic_classes")
+    gate = None if gate is None else dynamic_class_mask(list(cfg.dataset.class_names), list(gate))
     if model is None:
         return {}
     if not hasattr(model, "features"):
@@ -126,6 +134,7 @@ def motion_setup(cfg: DictConfig, model=None) -> dict:
     return {
         "flow_head": FlowHead(model.decoder.out_channels, motion.hidden),
         "flow_smoothness": float(motion.smoothness),
+        "flow_gate": gate,
     }
 
 

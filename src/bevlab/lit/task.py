@@ -25,7 +25,7 @@ from bevlab.lit.schedule import (
     lightning_optimisation,
     warmup_cosine,
 )
-from bevlab.losses.motion import flow_smoothness, mask_dynamic
+from bevlab.losses.motion import dynamic_probability, flow_smoothness, mask_dynamic
 from bevlab.metrics import MaskedIoU
 from bevlab.models.weights import load_prefixed_weights
 from bevlab.render.pixels import RenderedPixels
@@ -52,6 +52,7 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         dynamic_classes: torch.Tensor | None = None,
         flow_head: nn.Module | None = None,
         flow_smoothness: float = 0.0,
+        flow_gate: torch.Tensor | None = None,
     ):
         super().__init__()
         if on_nonfinite not in ("stop", "skip"):
@@ -64,9 +65,11 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
             raise ValueError("mode=rendbev needs a renderer (config group 'renderer')")
         self.model, self.renderer = model, renderer
         # motion-aware RendBEV: (C,) bool of classes supervised on the reference frame only
-        # (masking), or a BEV flow head on the network's features that the renderer follows
+        # (masking), or a BEV flow head on the network's features that the renderer follows,
+        # optionally gated by the (detached) predicted probability of the (C,) flow_gate
+        # classes: zero where nothing that moves is predicted
         self.dynamic_classes = dynamic_classes
-        self.flow_head = flow_head
+        self.flow_head, self.flow_gate = flow_head, flow_gate
         self.loss_terms = nn.ModuleDict(loss_terms)
         self.loss_weights = dict(loss_weights)
         if flow_head is not None:
@@ -97,15 +100,22 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         """The renderer renders every s-th pixel of every s-th row of the targets."""
         return getattr(self.renderer, "ray_stride", 1)
 
+    @property
+    def _object_aware(self) -> bool:
+        """The renderer reads the PV targets (object-aware rendering, ``render.segments``)."""
+        return getattr(self.renderer, "segments", None) is not None
+
     def render(
         self, batch: dict, bev: torch.Tensor, flow: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """``bev`` (B, C, Hb, Wb) rendered into the batch's target views: (B, S, C, H', W')
         and valid (B, S, H', W'), with every input the renderer reads from the batch (the
-        world's occupancy, the target images) and the BEV flow."""
+        world's occupancy, the target images, the PV targets) and the BEV flow."""
         extra = {k: batch[k] for k in ("occupancy", "tgt_image") if k in batch}
         if flow is not None:
             extra.update(flow=flow, tgt_dt=batch["tgt_dt"])
+        if self._object_aware:
+            extra["tgt_semantics"] = batch["tgt_semantics"]
         return self.renderer(
             bev, batch["tgt_depth"], batch["tgt_K"], batch["T_ref_tgt"], batch["T_bev_cam"], **extra
         )
@@ -119,6 +129,8 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         if not hasattr(self.renderer, "render_pixels"):
             return RenderedPixels.from_dense(*self.render(batch, bev, flow))
         extra = {"flow": flow, "tgt_dt": batch["tgt_dt"]} if flow is not None else {}
+        if self._object_aware:
+            extra["tgt_semantics"] = batch["tgt_semantics"]
         return self.renderer.render_pixels(
             bev, batch["tgt_depth"], batch["tgt_K"], batch["T_ref_tgt"], batch["T_bev_cam"], **extra
         )
@@ -149,7 +161,10 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         flow = None
         if self.flow_head is not None and self.mode == "rendbev":
             feats = self.model.features(batch["image"], batch["K"], batch["T_bev_cam"])
-            bev, flow = self.model.head(feats), self.flow_head(feats)
+            bev, raw_flow = self.model.head(feats), self.flow_head(feats)
+            flow = raw_flow
+            if self.flow_gate is not None:
+                flow = raw_flow * dynamic_probability(bev.detach(), self.flow_gate, self.multilabel)
         else:
             bev = self(batch)
         t1 = time.perf_counter()
@@ -169,8 +184,8 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
                 "loss.compile=true: compiling the loss terms failed (torch.compile needs a "
                 "C++ compiler on the CPU, Triton on CUDA); set loss.compile=false to run them eager"
             ) from e
-        if flow is not None:
-            out["flow_smoothness"] = flow_smoothness(flow)
+        if flow is not None:  # the prior is on the head's flow: objects move as a whole
+            out["flow_smoothness"] = flow_smoothness(raw_flow)
         self.timing["forward"] += t1 - t0
         self.timing["render_loss"] += time.perf_counter() - t1
         self.timing["n"] += 1

@@ -7,7 +7,10 @@ where it is at t', "not it" where it was at t), which blurs objects along their 
 ``mask_dynamic``: classes that move are supervised only on target frames that are the
 reference frame itself (t' = t), static classes on every target frame. The other
 strategy predicts a BEV flow that the renderer follows (``DepthRenderer(flow=...)``);
-``flow_smoothness`` is its optional prior.
+``flow_smoothness`` is its optional prior, and ``dynamic_probability`` its optional gate:
+the flow times the predicted probability that a cell holds a class that moves, so that
+it is zero on the ground and on buildings (an ungated flow can lower the rendering loss
+by moving samples of the ground as well as of objects).
 """
 
 from __future__ import annotations
@@ -59,3 +62,13 @@ def flow_smoothness(flow: torch.Tensor) -> torch.Tensor:
     dx = (flow[:, :, 1:] - flow[:, :, :-1]).abs().mean()
     dy = (flow[:, :, :, 1:] - flow[:, :, :, :-1]).abs().mean()
     return dx + dy
+
+
+def dynamic_probability(bev: torch.Tensor, dynamic: torch.Tensor, multilabel: bool) -> torch.Tensor:
+    """The predicted probability (B, 1, Hb, Wb) that a cell holds a dynamic class, from
+    BEV logits (B, C, Hb, Wb) and dynamic (C,) bool: the largest sigmoid of the dynamic
+    classes (multilabel), or the softmax mass on them (multiclass)."""
+    d = dynamic.to(bev.device)
+    if multilabel:
+        return bev[:, d].sigmoid().amax(1, keepdim=True)
+    return bev.softmax(1)[:, d].sum(1, keepdim=True)

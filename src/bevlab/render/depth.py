@@ -8,6 +8,7 @@ from torch import nn
 from bevlab.geometry import BEVGrid, pixel_grid
 from bevlab.render.pixels import RenderedPixels
 from bevlab.render.sampling import bev_coordinates, sample_bev, sample_bev_at
+from bevlab.render.segments import ObjectSegments
 
 
 class DepthRenderer(nn.Module):
@@ -20,6 +21,9 @@ class DepthRenderer(nn.Module):
         z_band: optional (low, high) BEV-frame heights of points that are supervised.
         output: ``logits`` (sample the logits) or ``probs`` (sample sigmoid/softmax).
         flow_iterations: fixed-point steps of the BEV-flow displacement (with ``flow``).
+        segments: optional object-aware rendering (``render.segments``): pixels whose PV
+            target is an object class are rendered over a segment behind their surface
+            point; ``render_pixels`` then needs the targets.
     """
 
     def __init__(
@@ -30,9 +34,10 @@ class DepthRenderer(nn.Module):
         output: str = "logits",
         multilabel: bool = True,
         flow_iterations: int = 2,
+        segments: ObjectSegments | None = None,
     ):
         super().__init__()
-        self.flow_iterations = flow_iterations
+        self.flow_iterations, self.segments = flow_iterations, segments
         if output not in ("logits", "probs"):
             raise ValueError(f"renderer.output: expected 'logits' or 'probs', got '{output}'")
         self.grid, self.push, self.z_band, self.output, self.multilabel = (
@@ -52,10 +57,13 @@ class DepthRenderer(nn.Module):
         T_bev_cam: torch.Tensor,
         flow: torch.Tensor | None = None,
         tgt_dt: torch.Tensor | None = None,
+        tgt_semantics: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Rendered (B, S, C, H, W), zero where invalid, and valid (B, S, H, W): the
         dense layout of ``render_pixels`` (same arguments)."""
-        return self.render_pixels(bev, tgt_depth, tgt_K, T_ref_tgt, T_bev_cam, flow, tgt_dt).dense()
+        return self.render_pixels(
+            bev, tgt_depth, tgt_K, T_ref_tgt, T_bev_cam, flow, tgt_dt, tgt_semantics
+        ).dense()
 
     def render_pixels(
         self,
@@ -66,6 +74,7 @@ class DepthRenderer(nn.Module):
         T_bev_cam: torch.Tensor,
         flow: torch.Tensor | None = None,
         tgt_dt: torch.Tensor | None = None,
+        tgt_semantics: torch.Tensor | None = None,
     ) -> RenderedPixels:
         """
         Args:
@@ -76,6 +85,9 @@ class DepthRenderer(nn.Module):
                 seconds from the reference to each target frame: a point seen at p at time
                 t + dt is sampled where it was at t, q = p - flow(q) dt (``flow_iterations``
                 fixed-point steps from q = p), so moving objects can stay sharp.
+            tgt_semantics: the PV targets, (B, S, C, H, W) bool or (B, S, H, W) ids, with
+                ``segments``: where they name an object class, the pixel is rendered over
+                the segment behind its surface point (``ObjectSegments``).
         Returns:
             the valid pixels (with depth, inside the grid and the height band), each
             sampled on its own sample's BEV: values (C, M).
@@ -101,7 +113,46 @@ class DepthRenderer(nn.Module):
         index = (valid & (depth > 0)).flatten().nonzero().squeeze(1)
         sample = index // (S * H * W)
         values = sample_bev_at(bev, uv.reshape(-1, 2)[index], sample)
+        if self.segments is not None:
+            if flow is not None or tgt_semantics is None:
+                raise ValueError(
+                    "renderer.segments: object-aware rendering needs the PV targets "
+                    "(tgt_semantics) and does not follow a BEV flow (motion.strategy=flow)"
+                )
+            extent = self.segments.pixel_extent(tgt_semantics, self.multilabel)
+            values = self._segments(bev, values, pts, rays, extent, index, sample)
         return RenderedPixels(values, index, (B, S, H, W))
+
+    def _segments(
+        self,
+        bev: torch.Tensor,
+        values: torch.Tensor,
+        pts: torch.Tensor,
+        rays: torch.Tensor,
+        extent: torch.Tensor,
+        index: torch.Tensor,
+        sample: torch.Tensor,
+    ) -> torch.Tensor:
+        """``values`` (C, M) of the valid pixels with each object pixel's value replaced
+        by its segment's (``ObjectSegments``), which runs horizontally away from the camera:
+        pts, rays (B, S, N, 3) BEV-frame surface points and rays (metres per metre of
+        z-depth), extent (B, S, H, W) metres of BEV distance."""
+        e = extent.reshape(-1)[index]
+        obj = (e > 0).nonzero().squeeze(1)
+        if obj.numel() == 0:
+            return values
+        at = index[obj]
+        ray = rays.reshape(-1, 3)[at, :2]
+        step = ray / ray.norm(dim=-1, keepdim=True).clamp(min=1e-6)  # (Mo, 2) BEV direction
+        along = e[obj, None] * self.segments.fractions(bev.device, bev.dtype)  # (Mo, K) m
+        q = pts.reshape(-1, 3)[at, None, :2] + along[..., None] * step[:, None]  # (Mo, K, 2)
+        uv, inside = bev_coordinates(q, self.grid)
+        K = along.shape[1]
+        # points off the grid may sample a neighbouring map of the atlas: combine drops them
+        seg = sample_bev_at(bev, uv.reshape(-1, 2), sample[obj].repeat_interleave(K))
+        keep = inside.any(-1)  # a segment wholly off the grid keeps its surface point
+        combined = self.segments.combine(seg.view(-1, len(obj), K)[:, keep], inside[keep])
+        return values.index_copy(1, obj[keep], combined)
 
     def _displace(
         self, pts: torch.Tensor, flow: torch.Tensor, tgt_dt: torch.Tensor

@@ -11,9 +11,9 @@ from bevlab.geometry import BEVGrid
 def bev_coordinates(
     points_bev: torch.Tensor, grid: BEVGrid, z_band: tuple[float, float] | None = None
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Where BEV-frame points (..., 3) (metres) fall on ``grid``: normalised coordinates
-    (..., 2) (``grid_sample``, ``align_corners=False``) and valid (...): inside the grid
-    extent (and the height band), finite."""
+    """Where BEV-frame points (..., 3) (metres; (..., 2) without a band) fall on ``grid``:
+    normalised coordinates (..., 2) (``grid_sample``, ``align_corners=False``) and valid
+    (...): inside the grid extent (and the height band), finite."""
     uv = grid.metric_to_normalized(points_bev[..., :2])
     valid = (uv.abs() <= 1).all(-1)  # inside the grid; false for NaN / inf too
     if z_band is not None:

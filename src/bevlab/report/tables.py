@@ -371,10 +371,35 @@ TABLES: tuple[Table, ...] = (
             Row("moving world, plain RendBEV", Run("motion_plain"), bevlab=True),
             Row("moving world, dynamic-class masking", Run("motion_mask"), bevlab=True),
             Row("moving world, BEV flow", Run("motion_flow"), bevlab=True),
+            Row("moving world, gated BEV flow", Run("motion_flow_gated"), bevlab=True),
         ),
         extra="split",
         thesis=False,
         quick_steps=1000,  # at 200 steps not even the static world learns an object class
+    ),
+    Table(
+        "objects",
+        "bevlab: rendering supervision that sees objects vs the thesis' RendBEV (moving world)",
+        "synthetic_nuscenes",
+        NUSCENES,
+        (
+            Row(
+                "depth unprojection",
+                Run("motion_plain"),
+                "baseline/depth_unprojection",
+                bevlab=True,
+            ),
+            Row("RendBEV (thesis default)", Run("motion_plain"), bevlab=True),
+            Row("+ object-aware rendering", Run("rendbev_plus_objects"), bevlab=True),
+            Row(
+                "+ weights counted on rendered pixels",
+                Run("rendbev_plus_rendered_weights"),
+                bevlab=True,
+            ),  # fmt: skip
+        ),
+        extra="split",
+        thesis=False,
+        quick_steps=1000,  # as the motion study: its plain run is this table's default
     ),
     Table(
         "4.2-random",

@@ -152,26 +152,21 @@ TRENDS: tuple[tuple[str, Check], ...] = (
 
 
 def motion_recovered(res: Results, src: str) -> tuple[list[Estimate], str]:
-    """The better of masking and BEV flow against plain RendBEV, static world as the top."""
+    """The best of masking, BEV flow and gated BEV flow against plain RendBEV, static
+    world as the top."""
     t = by_id("motion")
-    static, plain, masked, flow = (
-        _row(res, "motion", m, src).group_estimates(t)
-        for m in (
-            "static world (upper reference)",
-            "moving world, plain RendBEV",
-            "moving world, dynamic-class masking",
-            "moving world, BEV flow",
-        )
+    static, plain, masked, flow, gated = (
+        _row(res, "motion", r.method, src).group_estimates(t) for r in t.rows
     )
     lost = static[1] - plain[1]
-    name, best = max((("masking", masked), ("flow", flow)), key=lambda x: x[1][1].point)
+    options = (("masking", masked), ("flow", flow), ("gated flow", gated))
+    name, best = max(options, key=lambda x: x[1][1].point)
     ious = (
         f"object IoU static {fmt(static[1])}, plain {fmt(plain[1])}, masking {fmt(masked[1])}, "
-        f"flow {fmt(flow[1])}"
+        f"flow {fmt(flow[1])}, gated flow {fmt(gated[1])}"
     )
-    layout = (
-        f"layout {static[0].point:.1f} / {plain[0].point:.1f} / {masked[0].point:.1f} / "
-        f"{flow[0].point:.1f}"
+    layout = "layout " + " / ".join(
+        f"{x[0].point:.1f}" for x in (static, plain, masked, flow, gated)
     )
     if lost.point <= 0:
         return [lost], (
@@ -185,6 +180,26 @@ def motion_recovered(res: Results, src: str) -> tuple[list[Estimate], str]:
     )
 
 
+def objects_seen(res: Results, src: str) -> tuple[list[Estimate], str]:
+    """The better option of the objects table (by object IoU) above the thesis' RendBEV
+    and depth unprojection on objects, its layout within 1 point of the default's."""
+    t = by_id("objects")
+    unproj, default, *options = (
+        (r.method, _row(res, "objects", r.method, src).group_estimates(t)) for r in t.rows
+    )
+    name, best = max(options, key=lambda x: x[1][1].point)
+    margins = [
+        best[1] - default[1][1],
+        best[1] - unproj[1][1],
+        best[0] - default[1][0] + 1.0,
+    ]
+    parts = ", ".join(f"{m} {fmt(v[1])}" for m, v in (unproj, default, *options))
+    return margins, (
+        f"object IoU {parts}; the better option: '{name}' (layout {fmt(best[0])} vs "
+        f"{fmt(default[1][0])})"
+    )
+
+
 def random_rigs_robust(res: Results, src: str) -> tuple[list[Estimate], str]:
     drops = _drops(res, "4.2-random", ("Pitch --", "Pitch -", "Pitch +", "Pitch ++"), src)
     return [10.0 - d for d in drops.values()], ", ".join(
@@ -195,10 +210,16 @@ def random_rigs_robust(res: Results, src: str) -> tuple[list[Estimate], str]:
 # bevlab's own targets (beyond the thesis), checked on bevlab's numbers only
 TARGETS: tuple[tuple[str, Check], ...] = (
     (
-        "moving objects: the better strategy (masking or BEV flow) recovers at least half of the "
-        "object IoU that plain RendBEV loses between the static and the moving world, without "
+        "moving objects: the best strategy (masking, BEV flow or gated BEV flow) recovers at "
+        "least half of the object IoU that plain RendBEV loses between the static and the moving world, without "
         "losing layout IoU (0.5 points)",
         motion_recovered,
+    ),
+    (
+        "objects: the better option (object-aware rendering or weights counted on rendered "
+        "pixels) beats the thesis' RendBEV and depth unprojection on object IoU, its layout "
+        "IoU within 1 point of RendBEV's",
+        objects_seen,
     ),
     (
         "viewpoints: random rigs + gravity lifting lose at most 10 % relative mIoU on every "
@@ -235,5 +256,6 @@ TREND_TABLES = (
     "4.2",
     "4.4",
     "motion",
+    "objects",
     "4.2-random",
 )

@@ -11,6 +11,9 @@ root: null
 multilabel: false
 class_names: [road, sidewalk, building, terrain, person, two_wheeler, car, truck]
 object_classes: [person, two_wheeler, car, truck]
+# the width (m) of each object class (nuScenes' mean box sizes; KITTI-360's classes):
+# how far the footprint reaches behind a visible face (renderer=depth_objects)
+object_extent_m: {person: 0.65, two_wheeler: 0.7, car: 1.85, truck: 2.5}
 grid:                           # SkyEye's extent: 704 x 768 cells of 25/336 m, here 88 x 96
   x: [0.0, 52.38095238095238]
   y: [28.571428571428573, -28.571428571428573]

@@ -13,6 +13,11 @@ class_names: [drivable_area, ped_crossing, walkway, carpark, car, truck, bus, tr
               construction_vehicle, pedestrian, motorcycle, bicycle, traffic_cone, barrier]
 object_classes: [car, truck, bus, trailer, construction_vehicle, pedestrian, motorcycle,
                  bicycle, traffic_cone, barrier]
+# the width (m) of each object class, nuScenes' mean box sizes: how far the footprint
+# reaches behind a visible face (renderer=depth_objects; the world's sizes are the same)
+object_extent_m: {car: 1.85, truck: 2.5, bus: 2.6, trailer: 2.5, construction_vehicle: 2.7,
+                  pedestrian: 0.65, motorcycle: 0.8, bicycle: 0.6, traffic_cone: 0.4,
+                  barrier: 0.5}
 grid:                           # the BEV grid: defined here once, interpolated elsewhere
   x: [1.0, 50.0]                # PON's extent; 0.5 m cells (PON: 0.25 m)
   y: [25.0, -25.0]

@@ -9,6 +9,9 @@ multilabel: false
 class_names: [road, sidewalk, building, wall, vegetation, terrain, occlusion, person,
               two_wheeler, car, truck]
 object_classes: [person, two_wheeler, car, truck]
+# the width (m) of each object class (nuScenes' mean box sizes; CARLA's classes):
+# how far the footprint reaches behind a visible face (renderer=depth_objects)
+object_extent_m: {person: 0.65, two_wheeler: 0.7, car: 1.85, truck: 2.5}
 grid:
   x: [1.0, 33.0]
   y: [16.0, -16.0]
