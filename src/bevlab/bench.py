@@ -94,6 +94,7 @@ def bench_world(frames: int = 12) -> dict:
 
 def bench_depth_renderer(device: str, sync) -> dict:
     from bevlab.render import DepthRenderer
+    from bevlab.render.segments import ObjectSegments
 
     grid = BEVGrid(x=(1.0, 33.0), y=(16.0, -16.0), resolution=0.5)
     B, S, H, W, C = 8, 8, 96, 192, 14
@@ -115,11 +116,26 @@ def bench_depth_renderer(device: str, sync) -> dict:
     def bare(coords):
         F.grid_sample(bev, coords, align_corners=False).sum().backward()
 
+    # object-aware rendering (renderer=depth_objects): 17 % of the target pixels labelled
+    # with an object class, the share of object target pixels on the nuScenes-like world v2
+    names = [f"class_{c}" for c in range(C)]
+    segments = ObjectSegments({n: 1.85 for n in names[4:]}, names, samples=4, reduce="max")
+    aware = DepthRenderer(grid, segments=segments)
+    on_object = torch.rand(B, S, H, W, device=device) < 0.17
+    sem = torch.zeros(B, S, C, H, W, dtype=torch.bool, device=device)
+    sem[:, :, 4], sem[:, :, 0] = on_object, ~on_object
+
+    def objects():
+        aware.render_pixels(bev, depth, K, T, T_bev_cam, tgt_semantics=sem).values.sum().backward()
+
     t_ours = timed(ours, sync=sync)
+    t_objects = timed(objects, sync=sync)
     t_valid = timed(lambda: bare(valid_points), sync=sync)
     t_all = timed(lambda: bare(all_points), sync=sync)
     return {
         "render/depth_s": t_ours,
+        "render/objects_s": t_objects,
+        "render/objects_vs_depth": t_objects / t_ours,
         "render/valid_fraction": M / (B * S * H * W),
         "render/bare_grid_sample_s": t_valid,
         "render/bare_grid_sample_every_pixel_s": t_all,
@@ -835,6 +851,7 @@ def main(argv=None) -> None:
         f"| world frames/s (1 thread, 192x96, 64x64 BEV) | {res['world/frames_per_s']:.1f} | >= 25 |",
         f"| depth renderer throughput / bare grid_sample of as many points | {res['render/throughput_vs_grid_sample']:.2f} | >= 0.8 |",
         f"| depth renderer / bare grid_sample of every pixel ({res['render/valid_fraction']:.0%} valid) | {res['render/throughput_vs_every_pixel']:.2f} | |",
+        f"| object-aware depth renderer (17 % object pixels, max of 4 points) / depth renderer | {res['render/objects_vs_depth']:.2f}x | |",
         f"| lifting cost / bare grid_sample | {res['lifting/cost_vs_grid_sample']:.2f} | <= 1.1 |",
         f"| training step (default job, quick) | {res['step/step_s']:.3f} s | |",
         f"| data wait / step ({res['data/num_workers']} worker) | {res['step/data_share']:.1%} | <= 5 % |",

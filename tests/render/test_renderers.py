@@ -261,3 +261,18 @@ def test_object_segments_refuse_bad_settings(kwargs, match):
     args = {"extent_m": {"a": 1.0}, "class_names": ["a", "b"]} | kwargs
     with pytest.raises(ValueError, match=match):
         ObjectSegments(**args)
+
+
+def test_object_segments_pixel_extent_is_the_longest_extent_of_a_pixels_classes():
+    from bevlab.render.segments import ObjectSegments
+
+    g = torch.Generator().manual_seed(0)
+    seg = ObjectSegments({"car": 2.0, "person": 0.5}, ["road", "car", "person"])
+    sem = torch.rand(2, 3, 3, 4, 5, generator=g) > 0.5  # (B, S, C, H, W) multilabel
+    index = torch.randperm(2 * 3 * 4 * 5, generator=g)[:50].sort().values
+    per_pixel = (sem * torch.tensor([0.0, 2.0, 0.5]).view(1, 1, 3, 1, 1)).amax(2)
+    assert torch.equal(seg.pixel_extent(sem, True, index), per_pixel.reshape(-1)[index])
+    ids = torch.randint(0, 3, (2, 3, 4, 5), generator=g)
+    ids[0, 0, 0] = 255  # ignored: no segment
+    expected = torch.tensor([0.0, 2.0, 0.5])[ids.clamp(max=2)] * (ids != 255)
+    assert torch.equal(seg.pixel_extent(ids, False, index), expected.reshape(-1)[index])

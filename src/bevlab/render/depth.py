@@ -112,47 +112,47 @@ class DepthRenderer(nn.Module):
         uv, valid = bev_coordinates(pts, self.grid, self.z_band)  # (B, S, N, 2), (B, S, N)
         index = (valid & (depth > 0)).flatten().nonzero().squeeze(1)
         sample = index // (S * H * W)
-        values = sample_bev_at(bev, uv.reshape(-1, 2)[index], sample)
-        if self.segments is not None:
-            if flow is not None or tgt_semantics is None:
-                raise ValueError(
-                    "renderer.segments: object-aware rendering needs the PV targets "
-                    "(tgt_semantics) and does not follow a BEV flow (motion.strategy=flow)"
-                )
-            extent = self.segments.pixel_extent(tgt_semantics, self.multilabel)
-            values = self._segments(bev, values, pts, rays, extent, index, sample)
-        return RenderedPixels(values, index, (B, S, H, W))
+        uv = uv.reshape(-1, 2)[index]
+        if self.segments is None:
+            return RenderedPixels(sample_bev_at(bev, uv, sample), index, (B, S, H, W))
+        if flow is not None or tgt_semantics is None:
+            raise ValueError(
+                "renderer.segments: object-aware rendering needs the PV targets "
+                "(tgt_semantics) and does not follow a BEV flow (motion.strategy=flow)"
+            )
+        extent = self.segments.pixel_extent(tgt_semantics, self.multilabel, index)
+        obj, seg_uv, inside = self._segment_points(pts, rays, extent, index)
+        M, Kp = index.numel(), self.segments.samples
+        # the surface points and the segments' points in one sampling call (one atlas)
+        both = sample_bev_at(
+            bev,
+            torch.cat([uv, seg_uv.reshape(-1, 2)]),
+            torch.cat([sample, sample[obj].repeat_interleave(Kp)]),
+        )
+        values, seg = both[:, :M], both[:, M:].view(-1, obj.numel(), Kp)
+        # points off the grid may sample a neighbouring map of the atlas: combine drops
+        # them; a segment wholly off the grid keeps its surface point
+        keep = inside.any(-1)
+        combined = self.segments.combine(seg[:, keep], inside[keep])
+        return RenderedPixels(values.index_copy(1, obj[keep], combined), index, (B, S, H, W))
 
-    def _segments(
-        self,
-        bev: torch.Tensor,
-        values: torch.Tensor,
-        pts: torch.Tensor,
-        rays: torch.Tensor,
-        extent: torch.Tensor,
-        index: torch.Tensor,
-        sample: torch.Tensor,
-    ) -> torch.Tensor:
-        """``values`` (C, M) of the valid pixels with each object pixel's value replaced
-        by its segment's (``ObjectSegments``), which runs horizontally away from the camera:
-        pts, rays (B, S, N, 3) BEV-frame surface points and rays (metres per metre of
-        z-depth), extent (B, S, H, W) metres of BEV distance."""
-        e = extent.reshape(-1)[index]
-        obj = (e > 0).nonzero().squeeze(1)
-        if obj.numel() == 0:
-            return values
+    def _segment_points(
+        self, pts: torch.Tensor, rays: torch.Tensor, extent: torch.Tensor, index: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The points of the object pixels' segments (``ObjectSegments``), which run
+        horizontally away from the camera. pts, rays (B, S, N, 3): BEV-frame surface points
+        and rays (metres per metre of z-depth); extent (M,) metres of BEV distance at the
+        valid pixels ``index`` (M,). Returns the object pixels (Mo,) (positions among the
+        M), the normalised grid coordinates of their points (Mo, samples, 2) and whether
+        each point is on the grid (Mo, samples)."""
+        obj = (extent > 0).nonzero().squeeze(1)
         at = index[obj]
         ray = rays.reshape(-1, 3)[at, :2]
         step = ray / ray.norm(dim=-1, keepdim=True).clamp(min=1e-6)  # (Mo, 2) BEV direction
-        along = e[obj, None] * self.segments.fractions(bev.device, bev.dtype)  # (Mo, K) m
+        along = extent[obj, None] * self.segments.fractions(pts.device, pts.dtype)  # (Mo, K) m
         q = pts.reshape(-1, 3)[at, None, :2] + along[..., None] * step[:, None]  # (Mo, K, 2)
         uv, inside = bev_coordinates(q, self.grid)
-        K = along.shape[1]
-        # points off the grid may sample a neighbouring map of the atlas: combine drops them
-        seg = sample_bev_at(bev, uv.reshape(-1, 2), sample[obj].repeat_interleave(K))
-        keep = inside.any(-1)  # a segment wholly off the grid keeps its surface point
-        combined = self.segments.combine(seg.view(-1, len(obj), K)[:, keep], inside[keep])
-        return values.index_copy(1, obj[keep], combined)
+        return obj, uv, inside
 
     def _displace(
         self, pts: torch.Tensor, flow: torch.Tensor, tgt_dt: torch.Tensor

@@ -60,17 +60,26 @@ class ObjectSegments(nn.Module):
         # (C + 1,) metres: one a class, then 0 for ids beyond the classes (255 ignore)
         extent = [float(extent_m.get(c, 0.0)) for c in class_names] + [0.0]
         self.register_buffer("extent", torch.tensor(extent), persistent=False)
+        self.objects = [(c, e) for c, e in enumerate(extent[:-1]) if e > 0]
 
-    def pixel_extent(self, semantics: torch.Tensor, multilabel: bool) -> torch.Tensor:
-        """Segment length (metres) of each target pixel, (B, S, H, W): of its class
-        (multiclass ids (B, S, H, W)), or the longest of its classes (multilabel
-        (B, S, C, H, W) bool); 0 for layout classes and ignored pixels."""
+    def pixel_extent(
+        self, semantics: torch.Tensor, multilabel: bool, index: torch.Tensor
+    ) -> torch.Tensor:
+        """Segment length (metres) of the target pixels at ``index`` (M,) (flat into
+        (B, S, H, W)), (M,): of the pixel's class (multiclass ids (B, S, H, W)), or the
+        longest of its classes (multilabel (B, S, C, H, W) bool); 0 for layout classes
+        and ignored pixels."""
         ext = self.extent.to(semantics.device)
-        if multilabel:
-            C = semantics.shape[2]
-            per_class = semantics.bool() * ext[:C].view(1, 1, C, 1, 1)
-            return per_class.amax(2)
-        return ext[semantics.long().clamp(max=len(ext) - 1)]
+        if not multilabel:
+            return ext[semantics.reshape(-1)[index].long().clamp(max=len(ext) - 1)]
+        B, S, C, H, W = semantics.shape
+        flat = semantics.reshape(-1)
+        # the flat position of each pixel's class-0 element in (B, S, C, H, W)
+        base = index + (index // (H * W)) * ((C - 1) * H * W)
+        out = torch.zeros(index.shape, device=semantics.device)
+        for c, e in self.objects:
+            out = torch.where(flat[base + c * H * W], out.clamp(min=e), out)
+        return out
 
     def fractions(self, device=None, dtype=torch.float32) -> torch.Tensor:
         """(samples,) where the points lie on a segment, as fractions of its length."""
