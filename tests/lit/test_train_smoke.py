@@ -254,6 +254,8 @@ def test_motion_strategy_is_checked_before_work(shared):
         train(_cfg(shared / "m", ["+motion=flow", "renderer=volumetric_step"]), shared / "m")
     with pytest.raises(ValueError, match="renderer.segments"):
         train(_cfg(shared / "m", ["+motion=flow", "renderer=depth_objects"]), shared / "m")
+    with pytest.raises(ValueError, match="motion.moved_m: masking only the objects that moved"):
+        train(_cfg(shared / "m", ["+motion=mask_moved"]), shared / "m")  # no dataset.world.speed
     with pytest.raises(ValueError, match="motion.dynamic_classes: none of"):
         train(
             _cfg(shared / "m", ["+motion=flow_gated", "motion.dynamic_classes=[ufo]"]), shared / "m"

@@ -109,3 +109,39 @@ def test_dynamic_probability_gates_the_flow_where_a_moving_class_is_predicted():
     assert torch.allclose(multi.flatten(), torch.tensor([0.0, 4.0]).sigmoid())  # the largest
     single = dynamic_probability(bev, dynamic, multilabel=False)
     assert torch.allclose(single.flatten(), 1 - bev.softmax(1)[0, 0].flatten())  # the mass
+
+
+def test_masking_what_moved_keeps_dynamic_classes_where_the_object_stood_still():
+    from bevlab.geometry import BEVGrid, CameraMount, intrinsics_from_hfov
+    from bevlab.lit.task import BEVTask
+    from bevlab.render import DepthRenderer
+
+    grid = BEVGrid(x=(1.0, 17.0), y=(8.0, -8.0), resolution=0.5)
+    B, S, H, W = 1, 3, 6, 8  # targets t, t + 0.5 s, t + 1 s
+    batch = {
+        "tgt_depth": torch.full((B, S, H, W), 6.0),
+        "tgt_K": intrinsics_from_hfov(60.0, W, H).expand(B, S, 3, 3),
+        "T_ref_tgt": torch.eye(4).expand(B, S, 4, 4),
+        "T_bev_cam": CameraMount(height=1.5).T_bev_cam()[None],
+        "tgt_semantics": torch.ones(B, S, 2, H, W, dtype=torch.bool),  # a car on the road
+        "tgt_valid": torch.ones(B, S, H, W, dtype=torch.bool),
+        "tgt_is_ref": torch.tensor([[True, False, False]]),
+        "tgt_dt": torch.tensor([[0.0, 0.5, 1.0]]),
+        "tgt_speed": torch.zeros(B, S, H, W),
+    }
+    batch["tgt_speed"][..., : W // 2] = 0.4  # the left half sees an object at 0.4 m/s
+    dynamic = torch.tensor([False, True])  # (road, car)
+
+    def valid(moved_m):
+        task = BEVTask(torch.nn.Identity(), DepthRenderer(grid), {}, {}, "rendbev", 2, True,
+                       ["road", "car"], dynamic_classes=dynamic, moved_m=moved_m)  # fmt: skip
+        px, _, v = task.supervised_pixels(batch, torch.zeros(B, 2, *grid.shape))
+        return px, v[0]
+
+    px, everything = valid(None)
+    _, moved = valid(0.25)
+    frame, left = px.frame, px.index % W < W // 2
+    assert everything[0].all() and moved[0].all()  # the road: every frame
+    assert torch.equal(everything[1], frame == 0)  # the car: the reference frame only
+    # moved 0.2 m by t + 0.5 s (kept), 0.4 m by t + 1 s (left out); the right half: still
+    assert torch.equal(moved[1], (frame < 2) | ~left)

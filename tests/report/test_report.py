@@ -386,20 +386,23 @@ def _study_results(table: str, objects: dict[str, float], layout: float = 30.0) 
 
 
 def test_motion_target_measures_the_recovered_share_or_says_there_is_nothing_to_recover():
-    names = [r.method for r in tables.by_id("motion").rows]  # static, plain, mask, flow, gated
+    # static, plain, mask, mask what moved, flow, gated flow
+    names = [r.method for r in tables.by_id("motion").rows]
 
     def check(objects):
         return trends.motion_recovered(
             _study_results("motion", dict(zip(names, objects))), "bevlab"
         )
 
-    m, text = check((10, 4, 5, 8, 6))
+    m, text = check((10, 4, 5, 4, 8, 6))
     assert verdict(m) == "holds" and "the better (flow) recovers 67 % of the loss" in text
-    m, text = check((10, 4, 5, 6, 3))
+    m, text = check((10, 4, 5, 4, 6, 3))
     assert verdict(m) == "does not hold" and "recovers 33 %" in text
-    m, text = check((10, 4, 5, 6, 9))
+    m, text = check((10, 4, 5, 4, 6, 9))
     assert verdict(m) == "holds" and "the better (gated flow) recovers 83 %" in text
-    m, text = check((0.5, 0.7, 0.6, 0.1, 0.2))
+    m, text = check((10, 4, 5, 7.6, 6, 3))
+    assert verdict(m) == "holds" and "the better (masking what moved) recovers 60 %" in text
+    m, text = check((0.5, 0.7, 0.6, 0.6, 0.1, 0.2))
     assert verdict(m) == "does not hold" and "loses no object IoU to motion here" in text
     assert "nan" not in text
 

@@ -390,3 +390,38 @@ def test_config_confusions_relabel_a_class_and_leave_v1_hashes_alone(town):
     assert not (p == walk).any() and (p[f.semantics == walk] == road).all()
     with_default = DatasetSpec.from_dict({"pseudolabels": {"confusions": []}})
     assert with_default.hash() == DatasetSpec().hash()  # a v1 cache keeps its key
+
+
+def test_speed_product_is_the_speed_of_the_moving_object_each_pixel_sees(town, tmp_path):
+    from bevlab.data.synthetic import SyntheticSequences, TargetConfig
+    from bevlab.world.sequence import instance_speeds
+
+    assert DatasetSpec.from_dict({"speed": False}).hash() == DatasetSpec().hash()
+    speeds = instance_speeds(town)
+    moving = town.agents.instance[town.agents.speed != 0]
+    assert (speeds[moving] > 0).all() and speeds[0] == 0 and speeds[town.box_instance].eq(0).all()
+    still = Town.generate(11, WorldConfig.from_dict({"objects": {"moving": False}}))
+    assert instance_speeds(still).eq(0).all()
+    spec = DatasetSpec.from_dict(
+        {"width": 96, "height": 48, "frames": 3, "speed": True,
+         "splits": {"train": {"towns": 1, "sequences_per_town": 1}}}
+    )  # fmt: skip
+    assert spec.hash() != DatasetSpec.from_dict({**spec.to_dict(), "speed": False}).hash()
+    sample_town = Town.generate(spec.town_seed("train", 0), spec.world)
+    seq = render_sequence(spec, sample_town, 0, "x")
+    in_view = sample_town.agents.instance[sample_town.agents.speed != 0]
+    for f in seq.frames:
+        assert torch.equal(f.speed == 0, ~torch.isin(f.instance, in_view))
+    assert sum(int((f.speed > 0).sum()) for f in seq.frames) > 20  # moving objects in view
+    # written in 0.1 m/s steps, read as the targets' tgt_speed (S, H, W)
+    root = generate(spec, tmp_path / "w", workers=1, progress=False)
+    ds = SyntheticSequences(root, "train", TargetConfig(offsets=(0, 1)), load_speed=True)
+    got = ds[0]["tgt_speed"]
+    assert got.shape == (2, 48, 96)
+    assert (got - torch.stack([seq.frames[k].speed for k in (0, 1)])).abs().max() <= 0.05 + 1e-6
+    (root / "train" / "train_000_00" / "meta.json").write_text(
+        json.dumps({**json.loads((root / "train" / "train_000_00" / "meta.json").read_text()),
+                    "speed_scale": None})
+    )  # fmt: skip
+    with pytest.raises(ValueError, match=r"\+dataset.world.speed=true"):
+        SyntheticSequences(root, "train", TargetConfig(offsets=(0, 1)), load_speed=True)[0]

@@ -218,6 +218,7 @@ class SyntheticDataModule(BEVDataModule):
             on_error=self.on_error,
             load_occupancy=label_free and self.spec.occupancy,
             target_images=self.target_images,
+            load_speed=self.spec.speed,
         )
 
 

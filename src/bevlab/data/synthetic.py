@@ -6,7 +6,9 @@ One sample = one reference frame t of a sequence and its target frames t + offse
     tgt_depth (S, H, W) metres (0 = none), tgt_K (S, 3, 3), T_ref_tgt (S, 4, 4),
     tgt_semantics (S, C, H, W) bool (multilabel) or (S, H, W) long BEV ids (255 ignore),
     tgt_valid (S, H, W) bool, tgt_is_ref (S,) bool (the target is frame t), tgt_dt (S,)
-    seconds from t, tgt_image (S, 3, H, W) when ``target_images``, occupancy (Z, Hb, Wb) bool when ``load_occupancy``, and,
+    seconds from t, tgt_image (S, 3, H, W) when ``target_images``, tgt_speed (S, H, W)
+    m/s (the speed of the object each target pixel sees, 0 for what stands still) when
+    ``load_speed``, occupancy (Z, Hb, Wb) bool when ``load_occupancy``, and,
     only when ``load_bev``, bev_target
     ((C, Hb, Wb) bool or (Hb, Wb) long) and bev_valid (Hb, Wb); meta: sample ids.
 PV targets are mapped to BEV classes by the label scheme's ``pv_to_bev``.
@@ -25,7 +27,13 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from bevlab.formats.encodings import decode_depth, decode_multilabel, decode_occupancy, read_png
+from bevlab.formats.encodings import (
+    decode_depth,
+    decode_multilabel,
+    decode_occupancy,
+    decode_speed,
+    read_png,
+)
 from bevlab.geometry import perturb_pose, relative_pose
 from bevlab.world.schemes import IGNORE, get_scheme
 from bevlab.world.writer import frame_problem, meta_problem
@@ -151,6 +159,7 @@ class SyntheticSequences(ReferenceFrames):
     on_error: str = "stop"  # stop | skip: a bad sample becomes {"skipped": message}
     load_occupancy: bool = False  # the reference frame's world occupancy (Z, Hb, Wb)
     target_images: bool = False  # tgt_image (S, 3, H, W) with the targets
+    load_speed: bool = False  # tgt_speed (S, H, W) with the targets
 
     def __post_init__(self) -> None:
         if self.on_error not in ("stop", "skip"):
@@ -255,6 +264,16 @@ class SyntheticSequences(ReferenceFrames):
                     torch.tensor([f["time"] for f in meta["frames"]], dtype=torch.float64),
                     (lambda k: self._rgb(seq_id, k)) if self.target_images else None,
                 )
+            )
+        if self.with_targets and self.load_speed:
+            scale = meta.get("speed_scale")
+            if not scale:
+                raise ValueError(
+                    f"{self.root / self.split / seq_id / 'meta.json'}: the dataset has no "
+                    f"per-pixel speed; generate it with +dataset.world.speed=true"
+                )
+            out["tgt_speed"] = torch.stack(
+                [decode_speed(self._read(seq_id, "speed", k), scale) for k in tgt]
             )
         if self.load_occupancy:
             z = meta.get("occupancy_z_bins", 0)

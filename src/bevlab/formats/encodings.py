@@ -21,6 +21,7 @@ from PIL import Image
 from bevlab.formats.files import atomic_write_bytes
 
 DEPTH_SCALE = 256.0
+SPEED_SCALE = 10.0  # speed PNG units per m/s (8-bit: 0 .. 25.5 m/s in 0.1 m/s steps)
 
 
 def encode_multilabel(labels: torch.Tensor, valid: torch.Tensor) -> np.ndarray:
@@ -45,6 +46,16 @@ def decode_multilabel(packed: np.ndarray, num_classes: int, path: str | os.PathL
         )
     bits = (p[None] >> torch.arange(num_classes + 1)[:, None, None]) & 1
     return bits[:num_classes].bool(), ~bits[num_classes].bool()
+
+
+def encode_speed(speed: torch.Tensor) -> np.ndarray:
+    """(H, W) float m/s >= 0 -> (H, W) uint8 in 1 / SPEED_SCALE m/s, clipped at 25.5 m/s."""
+    return (speed * SPEED_SCALE).round().clamp(0, 255).to(torch.uint8).numpy()
+
+
+def decode_speed(array: np.ndarray, scale: float = SPEED_SCALE) -> torch.Tensor:
+    """(H, W) uint8 -> (H, W) float32 m/s."""
+    return torch.from_numpy(array.astype(np.float32)) / scale
 
 
 def encode_occupancy(occ: torch.Tensor):

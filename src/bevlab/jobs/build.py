@@ -111,7 +111,8 @@ def motion_setup(cfg: DictConfig, model=None) -> dict:
         return {
             "dynamic_classes": dynamic_class_mask(
                 list(cfg.dataset.class_names), list(motion.dynamic_classes)
-            )
+            ),
+            "moved_m": moved_metres(cfg),
         }
     if motion.strategy != "flow":
         raise ValueError(f"motion.strategy: expected 'mask' or 'flow', got '{motion.strategy}'")
@@ -136,6 +137,24 @@ def motion_setup(cfg: DictConfig, model=None) -> dict:
         "flow_smoothness": float(motion.smoothness),
         "flow_gate": gate,
     }
+
+
+def moved_metres(cfg: DictConfig) -> float | None:
+    """``motion.moved_m`` (masking only the objects that moved more than that), checked:
+    it needs the per-pixel speed that the synthetic world writes with
+    ``+dataset.world.speed=true``; None: every dynamic-class pixel of another frame."""
+    moved = cfg.motion.get("moved_m")
+    if moved is None:
+        return None
+    if isinstance(moved, bool) or not isinstance(moved, (int, float)) or moved < 0:
+        raise ValueError(f"motion.moved_m: expected metres >= 0 or null, got {moved!r}")
+    if cfg.dataset.kind != "synthetic" or not cfg.dataset.world.get("speed", False):
+        raise ValueError(
+            f"motion.moved_m: masking only the objects that moved needs the speed of what "
+            f"each target pixel sees, which the synthetic world writes with "
+            f"+dataset.world.speed=true (dataset '{cfg.dataset.name}' has none)"
+        )
+    return float(moved)
 
 
 def build_density_task(cfg: DictConfig) -> DensityFieldTask:

@@ -53,6 +53,7 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         flow_head: nn.Module | None = None,
         flow_smoothness: float = 0.0,
         flow_gate: torch.Tensor | None = None,
+        moved_m: float | None = None,
     ):
         super().__init__()
         if on_nonfinite not in ("stop", "skip"):
@@ -68,7 +69,9 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         # (masking), or a BEV flow head on the network's features that the renderer follows,
         # optionally gated by the (detached) predicted probability of the (C,) flow_gate
         # classes: zero where nothing that moves is predicted
-        self.dynamic_classes = dynamic_classes
+        # (with moved_m: masked only where the object seen moved more than moved_m metres
+        # between the reference and the target time, by the batch's tgt_speed)
+        self.dynamic_classes, self.moved_m = dynamic_classes, moved_m
         self.flow_head, self.flow_gate = flow_head, flow_gate
         self.loss_terms = nn.ModuleDict(loss_terms)
         self.loss_weights = dict(loss_weights)
@@ -141,18 +144,19 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         """What the rendering loss compares: ``bev`` rendered at the valid target pixels
         (``render_pixels``: values (C, M)), their PV targets (1, C, M) bool or (1, M) ids
         and the loss's valid mask (1, M), or (1, C, M) where motion masking drops dynamic
-        classes of non-reference frames. The losses read the M pixels as one batch."""
+        classes of non-reference frames (with ``moved_m``, only at pixels of objects that
+        moved). The losses read the M pixels as one batch."""
         px = self.render_pixels(batch, bev, flow)
         s = self.ray_stride
         target = px.take(batch["tgt_semantics"][..., ::s, ::s])[None]
         valid = px.take(batch["tgt_valid"][..., ::s, ::s])[None]
         if self.dynamic_classes is not None:
+            kept = batch["tgt_is_ref"].flatten()[px.frame]
+            if self.moved_m is not None:  # and where the object seen did not move
+                dt = batch["tgt_dt"].abs().flatten()[px.frame]
+                kept = kept | (px.take(batch["tgt_speed"][..., ::s, ::s]) * dt <= self.moved_m)
             valid = mask_dynamic(
-                target,
-                valid,
-                batch["tgt_is_ref"].flatten()[px.frame][None],
-                self.dynamic_classes.to(valid.device),
-                self.multilabel,
+                target, valid, kept[None], self.dynamic_classes.to(valid.device), self.multilabel
             )
         return px, target, valid
 

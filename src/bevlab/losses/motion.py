@@ -42,7 +42,8 @@ def mask_dynamic(
     target: (N, C, *P) bool (multilabel) or (N, *P) long ids (255 ignore), for pixels P
     ((H, W) of N images, or (M,) rendered pixels with N = 1: ``RenderedPixels``); valid
     (N, *P) bool; is_ref bool broadcastable to valid: whether a pixel's target is the
-    reference frame ((N, 1, 1) per image, or (N, M) per pixel); dynamic (C,) bool.
+    reference frame ((N, 1, 1) per image, or (N, M) per pixel; or any pixel whose dynamic
+    classes are kept, e.g. one that sees an object that did not move); dynamic (C,) bool.
     Returns, multilabel, a per-class mask (N, C, *P): dynamic channels invalid on
     non-reference frames; multiclass, a pixel mask (N, *P): pixels labelled with a dynamic
     class invalid on non-reference frames (classes compete in one softmax, so a channel

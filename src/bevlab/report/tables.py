@@ -363,13 +363,15 @@ TABLES: tuple[Table, ...] = (
     ),
     Table(
         "motion",
-        "bevlab: moving objects, static world vs plain RendBEV vs masking vs BEV flow",
+        "bevlab: moving objects, static world vs plain RendBEV vs masking (all, what moved) vs BEV "
+        "flow (ungated, gated)",
         "synthetic_nuscenes",
         NUSCENES,
         (
             Row("static world (upper reference)", Run("motion_static"), bevlab=True),
             Row("moving world, plain RendBEV", Run("motion_plain"), bevlab=True),
             Row("moving world, dynamic-class masking", Run("motion_mask"), bevlab=True),
+            Row("moving world, masking what moved", Run("motion_mask_moved"), bevlab=True),
             Row("moving world, BEV flow", Run("motion_flow"), bevlab=True),
             Row("moving world, gated BEV flow", Run("motion_flow_gated"), bevlab=True),
         ),

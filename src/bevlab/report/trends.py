@@ -152,22 +152,17 @@ TRENDS: tuple[tuple[str, Check], ...] = (
 
 
 def motion_recovered(res: Results, src: str) -> tuple[list[Estimate], str]:
-    """The best of masking, BEV flow and gated BEV flow against plain RendBEV, static
-    world as the top."""
+    """The best of the strategies (masking, masking what moved, BEV flow, gated BEV flow)
+    against plain RendBEV, static world as the top."""
     t = by_id("motion")
-    static, plain, masked, flow, gated = (
-        _row(res, "motion", r.method, src).group_estimates(t) for r in t.rows
-    )
+    static, plain, *rest = (_row(res, "motion", r.method, src).group_estimates(t) for r in t.rows)
+    options = tuple(zip(("masking", "masking what moved", "flow", "gated flow"), rest))
     lost = static[1] - plain[1]
-    options = (("masking", masked), ("flow", flow), ("gated flow", gated))
     name, best = max(options, key=lambda x: x[1][1].point)
-    ious = (
-        f"object IoU static {fmt(static[1])}, plain {fmt(plain[1])}, masking {fmt(masked[1])}, "
-        f"flow {fmt(flow[1])}, gated flow {fmt(gated[1])}"
+    ious = f"object IoU static {fmt(static[1])}, plain {fmt(plain[1])}, " + ", ".join(
+        f"{n} {fmt(v[1])}" for n, v in options
     )
-    layout = "layout " + " / ".join(
-        f"{x[0].point:.1f}" for x in (static, plain, masked, flow, gated)
-    )
+    layout = "layout " + " / ".join(f"{x[0].point:.1f}" for x in (static, plain, *rest))
     if lost.point <= 0:
         return [lost], (
             f"{ious}: plain RendBEV loses no object IoU to motion here, so there is nothing "
@@ -210,7 +205,8 @@ def random_rigs_robust(res: Results, src: str) -> tuple[list[Estimate], str]:
 # bevlab's own targets (beyond the thesis), checked on bevlab's numbers only
 TARGETS: tuple[tuple[str, Check], ...] = (
     (
-        "moving objects: the best strategy (masking, BEV flow or gated BEV flow) recovers at "
+        "moving objects: the best strategy (masking, of everything or of what moved; BEV flow, "
+        "ungated or gated) recovers at "
         "least half of the object IoU that plain RendBEV loses between the static and the moving world, without "
         "losing layout IoU (0.5 points)",
         motion_recovered,

@@ -30,6 +30,7 @@ class Frame:
     bev: torch.Tensor  # (C, Hb, Wb) bool or (Hb, Wb) uint8
     bev_valid: torch.Tensor  # (Hb, Wb) bool
     occupancy: torch.Tensor | None = None  # (Z, Hb, Wb) bool, when spec.occupancy
+    speed: torch.Tensor | None = None  # (H, W) float32 m/s of the seen object, when spec.speed
 
 
 @dataclass
@@ -50,6 +51,19 @@ def sequence_rig(spec: DatasetSpec, town_seed: int, seq: int) -> CameraRig:
     return spec.rig_sampler.sample(g, spec.width, spec.height)
 
 
+def instance_speeds(town: Town) -> torch.Tensor:
+    """(max instance + 1,) float32: each instance's speed (m/s, >= 0), 0 for what stands
+    still (structures, parked objects, every object of a static world) and for id 0."""
+    a = town.agents
+    top = max(int(town.box_instance.max()) if len(town.box_instance) else 0,
+              int(town.sphere_instance.max()) if len(town.sphere_instance) else 0,
+              int(a.instance.max()) if len(a) else 0)  # fmt: skip
+    out = torch.zeros(top + 1)
+    if town.cfg.objects.moving and len(a):
+        out[a.instance] = a.speed.abs()
+    return out
+
+
 def render_sequence(
     spec: DatasetSpec, town: Town, seq: int, seq_id: str, rig: CameraRig | None = None
 ) -> RenderedSequence:
@@ -65,6 +79,7 @@ def render_sequence(
     T_world_cam = body_poses(local, drive, times) @ rig.T_bev_cam()
     pv_lut = scheme.material_pv_lut()
     errs = spec.depth_errors()
+    speed_of = instance_speeds(local) if spec.speed else None
     frames = []
     for k in range(spec.frames):
         t = float(times[k])
@@ -102,6 +117,7 @@ def render_sequence(
                 bev,
                 valid,
                 occ,
+                None if speed_of is None else speed_of[view.instance],
             )
         )
     return RenderedSequence(seq_id, town.seed, rig, frames)

@@ -52,6 +52,7 @@ class DatasetSpec:
     depth_model: str = "large"
     rig_sampler: RigSampler | None = None  # random rig per sequence (viewpoint augmentation)
     occupancy: bool = False  # also write the exact voxel occupancy (world/occupancy.py)
+    speed: bool = False  # also write the speed of the object each pixel sees (m/s)
     # the image width the error models' pixel quantities are specified at (the thesis'
     # input width); None: at the generated width (world v1)
     error_reference_width: int | None = None
@@ -112,7 +113,7 @@ class DatasetSpec:
     def hash(self) -> str:
         """Stable 12-hex-digit hash of everything that changes the generated files."""
         d = self.to_dict()
-        for key, off in (("occupancy", False), ("error_reference_width", None)):
+        for key, off in (("occupancy", False), ("error_reference_width", None), ("speed", False)):
             if d[key] == off:  # added after format 2: off, the files are unchanged
                 d.pop(key)
         if not d["pseudolabels"]["confusions"]:  # likewise

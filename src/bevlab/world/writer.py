@@ -1,7 +1,8 @@
 """The synthetic world's on-disk format (documented in DESIGN.md, "Synthetic world format").
 
 Per sequence ``<root>/<split>/<seq_id>/``: ``rgb/``, ``depth/``, ``semantics/``,
-``pseudo/``, ``depth_pred/``, ``bev/`` (and ``occupancy/`` with ``spec.occupancy``) PNGs
+``pseudo/``, ``depth_pred/``, ``bev/`` (and ``occupancy/`` with ``spec.occupancy``,
+``speed/`` with ``spec.speed``) PNGs
 named ``{frame:06d}.png`` and ``meta.json``
 (rig, K, nominal T_bev_cam, true T_world_cam per frame, label scheme, class names,
 depth scale). ``meta.json`` is written last and atomically: a sequence without it is
@@ -15,9 +16,11 @@ from pathlib import Path
 
 from bevlab.formats.encodings import (
     DEPTH_SCALE,
+    SPEED_SCALE,
     encode_depth,
     encode_multilabel,
     encode_occupancy,
+    encode_speed,
     write_png,
 )
 from bevlab.formats.files import atomic_write_bytes
@@ -95,6 +98,8 @@ def write_sequence(root: Path, spec: DatasetSpec, seq: RenderedSequence) -> Path
         write_png(d / "bev" / name, bev)
         if f.occupancy is not None:
             write_png(d / "occupancy" / name, encode_occupancy(f.occupancy))
+        if f.speed is not None:
+            write_png(d / "speed" / name, encode_speed(f.speed))
     rig = seq.rig
     meta = {
         "format_version": FORMAT_VERSION,
@@ -106,6 +111,7 @@ def write_sequence(root: Path, spec: DatasetSpec, seq: RenderedSequence) -> Path
         "pv_classes": list(scheme.pv_classes),
         "ignore_index": 255,
         "depth_scale": DEPTH_SCALE,
+        "speed_scale": SPEED_SCALE if seq.frames[0].speed is not None else None,
         "rig": {
             "name": rig.name,
             "width": rig.width,
