@@ -422,3 +422,8 @@ def test_objects_target_compares_the_better_option_with_the_default_and_depth_un
     best.values = [v if c in tables.OBJECTS else 28.0 for v, (_, c) in zip(best.values, t.columns)]
     m, _ = trends.objects_seen(worse_layout, "bevlab")
     assert verdict(m) == "does not hold"  # layout 2 points below the default's
+    unmeasured = _study_results("objects", dict(zip(names[:3], (3, 5, 8))))
+    m, text = trends.objects_seen(unmeasured, "bevlab")  # an option not run yet is left out
+    assert verdict(m) == "holds" and f"not measured yet: '{names[3]}'" in text
+    with pytest.raises(trends.Missing, match="every option"):
+        trends.objects_seen(_study_results("objects", dict(zip(names[:2], (3, 5)))), "bevlab")

@@ -176,12 +176,22 @@ def motion_recovered(res: Results, src: str) -> tuple[list[Estimate], str]:
 
 
 def objects_seen(res: Results, src: str) -> tuple[list[Estimate], str]:
-    """The better option of the objects table (by object IoU) above the thesis' RendBEV
-    and depth unprojection on objects, its layout within 1 point of the default's."""
+    """The better measured option of the objects table (by object IoU) above the thesis'
+    RendBEV and depth unprojection on objects, its layout within 1 point of the default's
+    (options not measured yet are named and left out; none measured: not measured)."""
     t = by_id("objects")
-    unproj, default, *options = (
-        (r.method, _row(res, "objects", r.method, src).group_estimates(t)) for r in t.rows
+    (unproj, default), options, missing = (
+        [(r.method, _row(res, "objects", r.method, src).group_estimates(t)) for r in t.rows[:2]],
+        [],
+        [],
     )
+    for r in t.rows[2:]:
+        try:
+            options.append((r.method, _row(res, "objects", r.method, src).group_estimates(t)))
+        except Missing:
+            missing.append(f"'{r.method}'")
+    if not options:
+        raise Missing(f"objects: every option ({', '.join(missing)})")
     name, best = max(options, key=lambda x: x[1][1].point)
     margins = [
         best[1] - default[1][1],
@@ -191,7 +201,9 @@ def objects_seen(res: Results, src: str) -> tuple[list[Estimate], str]:
     parts = ", ".join(f"{m} {fmt(v[1])}" for m, v in (unproj, default, *options))
     return margins, (
         f"object IoU {parts}; the better option: '{name}' (layout {fmt(best[0])} vs "
-        f"{fmt(default[1][0])})"
+        f"{fmt(default[1][0])}; object IoU over the default {fmt(margins[0])}, over depth "
+        f"unprojection {fmt(margins[1])})"
+        + (f"; not measured yet: {', '.join(missing)}" if missing else "")
     )
 
 
