@@ -101,9 +101,10 @@ def build_eval_task(cfg: DictConfig, ckpt_path: str) -> BEVTask:
 
 
 def motion_setup(cfg: DictConfig, model=None) -> dict:
-    """BEVTask's arguments of motion-aware RendBEV (``+motion=mask``, ``+motion=flow`` or
-    ``+motion=flow_gated``: the flow gated by ``motion.dynamic_classes``); none without a
-    ``motion`` block. ``model`` None: check the config only."""
+    """BEVTask's arguments of motion-aware RendBEV (``+motion=mask``, ``+motion=mask_moved``:
+    only what moved more than ``motion.moved_m``, ``+motion=flow`` or ``+motion=flow_gated``:
+    the flow gated by ``motion.dynamic_classes``); none without a ``motion`` block.
+    ``model`` None: check the config only."""
     motion = cfg.get("motion")
     if motion is None:
         return {}

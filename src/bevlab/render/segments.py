@@ -7,7 +7,8 @@ symmetric depth noise puts the outward half in front of it. The footprint lies *
 the visible face, over about the object's depth extent. ``ObjectSegments`` tells the
 depth renderer, for each target pixel whose PV target is an object class, how far behind
 its surface point to look: ``samples`` points at the midpoints of equal parts of the
-segment [0, extent] metres along the ray (``samples=1``: one point half the extent
+segment [0, extent] metres behind it, horizontally away from the camera along the ray's
+ground direction (``samples=1``: one point half the extent
 behind the surface, a class-conditional push), reduced to one value a class by their
 ``mean`` or ``max`` (the footprint contains at least one point of the segment). Pixels of
 layout classes (the ground is where its depth says) keep their surface point.
