@@ -397,7 +397,7 @@ TABLES: tuple[Table, ...] = (
                 "+ weights counted on rendered pixels",
                 Run("rendbev_plus_rendered_weights"),
                 bevlab=True,
-            ),  # fmt: skip
+            ),
         ),
         extra="split",
         thesis=False,

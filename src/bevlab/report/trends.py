@@ -180,11 +180,10 @@ def objects_seen(res: Results, src: str) -> tuple[list[Estimate], str]:
     RendBEV and depth unprojection on objects, its layout within 1 point of the default's
     (options not measured yet are named and left out; none measured: not measured)."""
     t = by_id("objects")
-    (unproj, default), options, missing = (
-        [(r.method, _row(res, "objects", r.method, src).group_estimates(t)) for r in t.rows[:2]],
-        [],
-        [],
+    unproj, default = (
+        (r.method, _row(res, "objects", r.method, src).group_estimates(t)) for r in t.rows[:2]
     )
+    options, missing = [], []
     for r in t.rows[2:]:
         try:
             options.append((r.method, _row(res, "objects", r.method, src).group_estimates(t)))
@@ -218,9 +217,8 @@ def random_rigs_robust(res: Results, src: str) -> tuple[list[Estimate], str]:
 TARGETS: tuple[tuple[str, Check], ...] = (
     (
         "moving objects: the best strategy (masking, of everything or of what moved; BEV flow, "
-        "ungated or gated) recovers at "
-        "least half of the object IoU that plain RendBEV loses between the static and the moving world, without "
-        "losing layout IoU (0.5 points)",
+        "ungated or gated) recovers at least half of the object IoU that plain RendBEV loses "
+        "between the static and the moving world, without losing layout IoU (0.5 points)",
         motion_recovered,
     ),
     (

@@ -55,10 +55,8 @@ def instance_speeds(town: Town) -> torch.Tensor:
     """(max instance + 1,) float32: each instance's speed (m/s, >= 0), 0 for what stands
     still (structures, parked objects, every object of a static world) and for id 0."""
     a = town.agents
-    top = max(int(town.box_instance.max()) if len(town.box_instance) else 0,
-              int(town.sphere_instance.max()) if len(town.sphere_instance) else 0,
-              int(a.instance.max()) if len(a) else 0)  # fmt: skip
-    out = torch.zeros(top + 1)
+    ids = torch.cat([town.box_instance, town.sphere_instance, a.instance])
+    out = torch.zeros(int(ids.max()) + 1 if len(ids) else 1)
     if town.cfg.objects.moving and len(a):
         out[a.instance] = a.speed.abs()
     return out
