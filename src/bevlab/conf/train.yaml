@@ -20,6 +20,8 @@ experiment: rendbev
 mode: rendbev            # rendbev | supervised | finetune
 init_ckpt: null          # finetune: the checkpoint to start from
 seed: 0
+results_version: 1     # part of the run key: bumped, with its reason, by a code change that changes
+                       # results (tests/test_golden.py says when), so no stored run is reused across it
 model:
   compile: false         # torch.compile the network's forward in place (see README, Performance)
 loss:
