@@ -10,6 +10,7 @@ change of the world's output must also change the world's cache key (``FORMAT_VE
 from __future__ import annotations
 
 import json
+
 import pytest
 
 from bevlab.config import compose_config
