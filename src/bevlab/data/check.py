@@ -26,30 +26,6 @@ from bevlab.world.schemes import IGNORE, get_scheme
 from bevlab.world.writer import FOLDERS, frame_problem, meta_problem
 
 
-def missing_files(what: str, paths: list[Path], how: str) -> str | None:
-    """The problem of ``paths`` (what a dataset split needs) when some are missing: how
-    many, the first few, and ``how`` to make them; None when all are there."""
-    missing = [p for p in paths if not p.exists()]
-    if not missing:
-        return None
-    return (
-        f"{what}: {len(missing)} of {len(paths)} files missing (e.g. "
-        f"{[str(p) for p in missing[:4]]}); {how}"
-    )
-
-
-def require_files(what: str, paths: list[Path], how: str) -> None:
-    """Stop before any work when some of ``paths`` are missing (``missing_files``)."""
-    require_all([missing_files(what, paths, how)])
-
-
-def require_all(problems: list[str | None]) -> None:
-    """Stop before any work with every problem found (one a line), if any."""
-    found = [p for p in problems if p]
-    if found:
-        raise FileNotFoundError("\n".join(found))
-
-
 def check_sequence(seq_dir: Path) -> list[str]:
     """Problems of one sequence folder, each as ``<file>: <what is wrong>``."""
     meta_path = seq_dir / "meta.json"

@@ -1,7 +1,7 @@
 """KITTI-360 read in its native layout, with SkyEye's KITTI-360-BEV labels, S4C's PV
 pseudolabels and precomputed depth for RendBEV.
 
-Layout (formats.md, "KITTI-360"), ``<seq>`` = ``2013_05_28_drive_{nnnn}_sync``:
+Layout (docs/formats.md, "KITTI-360"), ``<seq>`` = ``2013_05_28_drive_{nnnn}_sync``:
 
     <root>/calibration/perspective.txt            P_rect_00 (K of the rectified cam0), S_rect_00
     <root>/data_2d_raw/<seq>/image_00/data_rect/{frame:010d}.png     1408 x 376
@@ -46,9 +46,9 @@ import numpy as np
 import torch
 from PIL import Image
 
-from bevlab.data.check import missing_files, require_all
 from bevlab.data.depth_store import DepthStore
 from bevlab.data.pv_labels import IGNORE, multiclass_lut, read_class_map
+from bevlab.data.required import missing_files, require_all
 from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
 from bevlab.formats.encodings import read_png, read_rgb
 from bevlab.geometry import BEVGrid, CameraMount, scale_intrinsics

@@ -1,7 +1,7 @@
 """nuScenes read in its native layout (v1.0-trainval / v1.0-mini): CAM_FRONT sequences,
 poses, PON's BEV labels, and precomputed depth and PV labels for RendBEV.
 
-Layout (formats.md, "nuScenes"): ``<root>/<version>/*.json`` (the devkit's tables; this
+Layout (docs/formats.md, "nuScenes"): ``<root>/<version>/*.json`` (the devkit's tables; this
 module reads scene, sample, sample_data, calibrated_sensor, ego_pose and sensor directly,
 without the devkit), images under ``<root>/samples|sweeps/CAM_FRONT/``. Beside them, in
 bevlab's own folders:
@@ -38,9 +38,9 @@ import numpy as np
 import torch
 from PIL import Image
 
-from bevlab.data.check import missing_files, require_all
 from bevlab.data.depth_store import DepthStore
 from bevlab.data.pv_labels import multilabel_lut, read_class_map
+from bevlab.data.required import missing_files, require_all
 from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
 from bevlab.formats.encodings import decode_multilabel, read_png, read_rgb
 from bevlab.geometry import BEVGrid, from_quaternion, scale_intrinsics
