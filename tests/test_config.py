@@ -18,7 +18,7 @@ def test_the_run_key_names_the_run_directory_however_the_command_is_spelt():
         ]  # fmt: skip
     # the same job (a default spelt out, a speed-only key): one directory, the sweeps' key
     assert dirs[0] == dirs[1] == dirs[2] != dirs[3]
-    assert dirs[0].endswith(f"/train/rendbev/{config_hash(compose_train(['profile=smoke']))}")
+    assert dirs[0].endswith(f"/runs/{config_hash(compose_train(['profile=smoke']))}")
 
 
 def test_resuming_a_run_of_another_config_is_refused(tmp_path):

@@ -89,7 +89,7 @@ def test_the_environment_is_recorded():
 
 # bevlab's layers, bottom to top: a module imports from its own layer or lower ones only
 LAYERS = [
-    {"formats", "geometry", "config", "allocator", "lifetime", "run_lock", "results",
+    {"formats", "geometry", "config", "allocator", "lifetime", "run_lock", "results", "runs",
      "utilisation", "visualise", "cli"},
     {"world"},
     {"data", "models", "losses", "metrics"},
@@ -127,6 +127,61 @@ def test_no_upward_import_and_no_private_name_imported_across_modules():
                 f"{path.relative_to(src)}: {module}.{n}" for n in names if n.startswith("_")
             ]
     assert not upward and not private, (upward, private)
+
+
+def _module_graph() -> dict[str, set[str]]:
+    """bevlab's modules (``bevlab.data.check``; a package by its ``__init__``) and the
+    bevlab modules each imports by name, at the top or inside a function."""
+    src = ROOT / "src" / "bevlab"
+
+    def name(p: Path) -> str:
+        parts = ("bevlab", *p.relative_to(src).with_suffix("").parts)
+        return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+    paths = {name(p): p for p in src.rglob("*.py")}
+    graph = {}
+    for module, path in paths.items():
+        found = set()
+        for imported, names in _imports(path):
+            subs = {f"{imported}.{n}" for n in names} & set(paths)
+            found |= subs if subs else {imported}
+        graph[module] = {m for m in found if m in paths and m != module}
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan's algorithm)."""
+    index, low, stack, on, found = {}, {}, [], set(), []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while not comp or comp[-1] != v:
+                comp.append(stack.pop())
+                on.discard(comp[-1])
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_cycle_across_or_inside_packages():
+    assert _cycles(_module_graph()) == []
+    # the check finds one: a reader importing the command-line checker that builds it
+    cyclic = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert _cycles(cyclic) == [["a", "b", "c"]]
 
 
 @pytest.mark.parametrize("script", ["train.py", "eval.py", "sweep.py"])

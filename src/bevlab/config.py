@@ -13,8 +13,12 @@ from omegaconf import DictConfig, OmegaConf
 CONF_DIR = Path(__file__).resolve().parent / "conf"
 
 # keys that may differ between a run and its resumption (they do not change results;
-# a compiled forward or loss computes what the eager one does, up to float rounding)
+# a compiled forward or loss computes what the eager one does, up to float rounding), and
+# the names of the experiment and of the Hydra task: two experiments that compute the same
+# are one run
 VOLATILE = (
+    "experiment",
+    "task_name",
     "trainer.progress_bar",
     "data.num_workers",
     "data.gen_workers",

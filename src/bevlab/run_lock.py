@@ -27,7 +27,7 @@ class RunDirLocked(RuntimeError):
     pass
 
 
-def _is_secondary_rank() -> bool:
+def is_secondary_rank() -> bool:
     return any(int(os.environ.get(k, "0") or 0) > 0 for k in ("RANK", "LOCAL_RANK", "NODE_RANK"))
 
 
@@ -36,7 +36,7 @@ def hold_run_dir(run_dir: Path, wait: bool = False) -> Iterator[None]:
     """Hold ``run_dir``'s lock for the ``with`` block; ``RunDirLocked`` if another
     process holds it, or with ``wait`` (a stage that several recipes share: the second
     one reuses what the first trains) wait for it, saying for whom."""
-    if _is_secondary_rank():
+    if is_secondary_rank():
         yield
         return
     run_dir = Path(run_dir)

@@ -12,6 +12,7 @@ import lightning as L
 import pytest
 import torch
 
+from bevlab import runs
 from bevlab.jobs import train
 from bevlab.lit.checkpointing import AtomicCheckpointIO
 from tests.helpers import smoke_config
@@ -60,7 +61,7 @@ def test_finetune_starts_from_the_final_pretraining_step(tmp_path):
     )
     train(cfg, tmp_path / "recipe")
     # the pretraining trains in its stable directory under the output folder
-    (pre,) = (Path(cfg.paths.output_dir) / "train" / "pretrain").glob("*/checkpoints")
+    pre = runs.stage_dir(tmp_path / "recipe", "pretrain") / "checkpoints"
     assert sorted(p.name for p in pre.iterdir()) == ["last.ckpt"]
     assert _step(pre / "last.ckpt") == 3
     ft = (tmp_path / "recipe" / "finetune" / "config.yaml").read_text()

@@ -42,7 +42,7 @@ def test_a_full_disk_at_a_checkpoint_leaves_nothing_and_says_so_in_one_line(
                 f"paths.cache_dir={ROOT}/data/cache"]  # fmt: skip
         code, err = run_entry("train", args, monkeypatch, capsys)
         assert code == 2, err[-3000:]
-        (run,) = out.glob("train/rendbev/*")
+        (run,) = out.glob("runs/*")
         line = f"train: {run}/checkpoints: no space left on the device for last.ckpt (needs about "
         assert line in err and "MiB free" in err, err[-3000:]
         assert "Traceback" not in err

@@ -6,7 +6,7 @@ import json
 import pytest
 import torch
 
-from bevlab.jobs import train
+from bevlab.jobs import train, train_stage
 from bevlab.lit.curve import plateau_gain
 from tests.helpers import smoke_config
 
@@ -60,8 +60,9 @@ def test_a_resumed_run_continues_its_curve(tmp_path, cache):
     run.mkdir()
     train(smoke_config(run, ["trainer.curve_every=2"], cache=str(cache)), run)
     first = json.loads((run / "curve.json").read_text())["points"]
-    # the same run trained on to step 6: resumes from the checkpoint at step 4
-    train(
+    # the same run trained on to step 6 (by hand: the run store keys 6 steps apart):
+    # resumes from the checkpoint at step 4
+    train_stage(
         smoke_config(run, ["trainer.curve_every=2", "trainer.max_steps=6"], cache=str(cache)), run
     )
     c = json.loads((run / "curve.json").read_text())

@@ -7,9 +7,11 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 from hydra.errors import InstantiationException
+from omegaconf import OmegaConf
 
+from bevlab import runs
 from bevlab.config import register_resolvers
-from bevlab.jobs import build_datamodule, train
+from bevlab.jobs import build_datamodule, train, train_stage
 from tests.helpers import smoke_config
 
 CONF = str(Path(__file__).resolve().parents[2] / "src" / "bevlab" / "conf")
@@ -66,7 +68,7 @@ def test_train_smoke_writes_metrics_and_resumes(shared):
     cfg2 = _cfg(shared / "b", ["trainer.max_steps=6"])
     ck = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)
     assert ck["global_step"] == 4
-    m2 = train(cfg2, run)
+    m2 = train_stage(cfg2, run)
     assert m2["step"] == 6
     assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["last.ckpt"]  # no -v1
 
@@ -153,12 +155,12 @@ def test_real_dataset_missing_says_what_to_do(tmp_path):
         FileNotFoundError,
         match=r"nuScenes not found at .*nuscenes .*missing \[.*v1.0-trainval.*dataset=synthetic_nuscenes",
     ):
-        train(_cfg(tmp_path, ["+experiment=nuscenes_5pct"]), tmp_path)
+        train(_cfg(tmp_path, ["+experiment=nuscenes_5pct"]), tmp_path / "a")
     with pytest.raises(
         FileNotFoundError,
         match=r"KITTI-360 not found at .*kitti360 .*missing \[.*perspective.txt.*dataset=synthetic_kitti360",
     ):
-        train(_cfg(tmp_path, ["+experiment=kitti360_rendbev"]), tmp_path)
+        train(_cfg(tmp_path, ["+experiment=kitti360_rendbev"]), tmp_path / "b")
     assert not list(tmp_path.glob("**/checkpoints")), "work started before the data was checked"
 
 
@@ -170,7 +172,8 @@ def test_two_stage_recipe_reuses_pretraining(shared):
     counts = json.loads((run / "counts.json").read_text())
     assert {"pretrain/val", "pretrain/baseline/IPM", "finetune/val", "val"} <= set(counts)
     assert counts["val"] == counts["finetune/val"]
-    pre = next((run / "out" / "train" / "pretrain").iterdir())
+    pre = runs.stage_dir(run, "pretrain")
+    assert pre.parent == run / "out" / "runs"  # a shared stage is a run of the store
     stamp = (pre / "metrics.json").stat().st_mtime_ns
     run2 = shared / "h"
     run2.mkdir()
@@ -188,15 +191,15 @@ def test_bts_recipe_trains_a_field_and_renders_through_it(shared):
     run.mkdir()
     m = train(_cfg(run, ["+experiment=kitti360_1pct_bts", "dataset=synthetic_kitti360"]), run)
     assert 0 < m["field/val/depth/abs_rel"] and "pretrain/val/mIoU" in m and m["step"] == 4
-    stages = json.loads((run / "stages.json").read_text())
-    field_ckpt = str(Path(stages["field"]) / "checkpoints" / "last.ckpt")
-    pre_cfg = (Path(stages["pretrain"]) / "config.yaml").read_text()
-    assert f"checkpoint: {field_ckpt}" in pre_cfg and "volumetric" in pre_cfg.lower()
-    stamp = (Path(stages["field"]) / "metrics.json").stat().st_mtime_ns
+    field, pre = runs.stage_dir(run, "field"), runs.stage_dir(run, "pretrain")
+    pre_cfg = OmegaConf.load(pre / "config.yaml")
+    assert Path(pre_cfg.renderer.density.checkpoint) == field / "checkpoints" / "last.ckpt"
+    assert "volumetric" in pre_cfg.renderer._target_.lower()
+    stamp = (field / "metrics.json").stat().st_mtime_ns
     run2 = shared / "bts2"
     run2.mkdir()
     train(_cfg(run, ["+experiment=kitti360_10pct_bts", "dataset=synthetic_kitti360"]), run2)
-    assert (Path(stages["field"]) / "metrics.json").stat().st_mtime_ns == stamp
+    assert (field / "metrics.json").stat().st_mtime_ns == stamp
 
 
 @pytest.mark.slow

@@ -7,7 +7,8 @@ import re
 import pytest
 from omegaconf import OmegaConf
 
-from bevlab.config import result_defining
+from bevlab import runs
+from bevlab.config import config_hash, result_defining
 from bevlab.jobs import stage_config
 from bevlab.report import matrix, tables, trends, values
 from bevlab.report.__main__ import main
@@ -104,14 +105,14 @@ def test_plan_shares_runs_and_uses_the_synthetic_twin_without_data(tmp_path):
     assert sources["nuscenes"].overrides == ("dataset=synthetic_nuscenes",)
     assert "no nuScenes at" in sources["nuscenes"].caption
     jobs = matrix.plan(ALL, "smoke", sources, (f"paths.output_dir={tmp_path}/out",))
-    runs = [r.run for t in ALL for r in t.rows if r.run]
-    assert set(jobs) == set(runs) and len(jobs) < len(runs)  # shared runs are one job
+    rows = [r.run for t in ALL for r in t.rows if r.run]
+    assert set(jobs) == set(rows) and len(jobs) < len(rows)  # shared runs are one job
     assert jobs[Run("nuscenes_5pct")].tables == ["3.1", "3.4", "3.6", "3.8", "3.10", "3.11", "3.3"]
     assert len({j.run_dir for j in jobs.values()}) == len(jobs)
     for j in jobs.values():
         assert j.cfg.profile.name == "smoke"
         assert j.cfg.dataset.kind == "synthetic"
-        assert re.fullmatch(rf"{re.escape(j.run.experiment)}-[0-9a-f]{{10}}", j.run_dir.name)
+        assert j.run_dir == tmp_path / "out" / "runs" / config_hash(j.cfg)  # the run store
     with pytest.raises(ValueError, match="PROFILE: expected one of"):
         matrix.plan(ALL, "fast", sources)
 
@@ -142,7 +143,7 @@ def _fake_job(tmp_path, run: Run, metrics: dict, text: str | None = None) -> mat
     full = {"step": 4, "val/mIoU": 0.1, **metrics}
     (d / "metrics.json").write_text(json.dumps(full) if text is None else text)
     cfg = OmegaConf.create({"data": {"batch_size": 8}, "trainer": {"max_steps": 4}})
-    return matrix.Job(run, [], cfg, d)
+    return matrix.Job(run, [], cfg, runs.Run(cfg, d))
 
 
 @pytest.mark.parametrize(
@@ -237,7 +238,7 @@ def _thesis_results(tmp_path) -> dict:
     for t in tables.TABLES:
         for r in t.rows:
             if r.run and r.run not in empty:
-                empty[r.run] = matrix.Job(r.run, [], None, tmp_path / "none")
+                empty[r.run] = matrix.Job(r.run, [], None, runs.Run(None, tmp_path / "none"))
     return {t.id: values.table_values(t, empty, {}) for t in tables.TABLES}
 
 
@@ -294,8 +295,10 @@ def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
     for fig in (*figs, "learning_curves_3_1.png", "learning_curves_4_2.png"):
         assert (tmp_path / "reports" / "smoke" / fig).stat().st_size > 1000
     # each run's peak memory is its own (its metrics.json), not this process' at the fork
-    records = list(tmp_path.rglob("report_run.json"))
+    records = list((tmp_path / "out").rglob("report_run.json"))
     assert len(records) == 2
+    # ... and exported beside the report, for a fresh clone to reuse
+    assert len(list((tmp_path / "reports" / "runs").rglob("report_run.json"))) == 2
     for rec in records:
         m = json.loads((rec.parent / "metrics.json").read_text())
         peaks = [v for k, v in m.items() if k.endswith("peak_rss_mib")]

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
+from bevlab import runs
 from bevlab.report import matrix, stats, tables, trends, values
 from bevlab.report.tables import Run, seeded
 
@@ -47,7 +48,7 @@ def _job(tmp_path, run: Run, table, ious: list[float], counts: dict) -> matrix.J
     (d / "metrics.json").write_text(json.dumps(m))
     (d / "counts.json").write_text(json.dumps(counts))
     cfg = OmegaConf.create({"data": {"batch_size": 8}, "trainer": {"max_steps": 4}})
-    return matrix.Job(run, [], cfg, d)
+    return matrix.Job(run, [], cfg, runs.Run(cfg, d))
 
 
 def _counts(table, per_seq: dict[str, list[list[float]]]) -> dict:
@@ -116,10 +117,10 @@ def test_plan_trains_trend_rows_with_every_seed(tmp_path):
     sources = {"nuscenes": matrix.DataSource("nuscenes", ("dataset=synthetic_nuscenes",), "")}
     extra = (f"paths.output_dir={tmp_path}/out",)
     jobs = matrix.plan([tables.by_id("3.8")], "smoke", sources, extra, {"3.8": 3})
-    runs = [r for r in jobs if r.experiment == "seq_t"]
-    assert runs == [Run("seq_t"), Run("seq_t", ("seed=1",)), Run("seq_t", ("seed=2",))]
-    dirs = {jobs[r].run_dir for r in runs}
-    assert len(dirs) == 3 and all(jobs[r].cfg.seed == k for k, r in enumerate(runs))
+    seq_t = [r for r in jobs if r.experiment == "seq_t"]
+    assert seq_t == [Run("seq_t"), Run("seq_t", ("seed=1",)), Run("seq_t", ("seed=2",))]
+    dirs = {jobs[r].run_dir for r in seq_t}
+    assert len(dirs) == 3 and all(jobs[r].cfg.seed == k for k, r in enumerate(seq_t))
     assert "3.8" in trends.TREND_TABLES
 
 

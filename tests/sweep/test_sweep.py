@@ -334,7 +334,7 @@ def test_two_workers_share_a_postgresql_study(tmp_path, postgres):
 
 
 @pytest.mark.slow  # two training processes
-def test_hydra_multirun_grid_gives_each_job_a_stable_directory(tmp_path):
+def test_hydra_multirun_grid_trains_each_job_in_the_run_store(tmp_path):
     cmd = [
         sys.executable,
         str(ROOT / "src" / "train.py"),
@@ -346,7 +346,7 @@ def test_hydra_multirun_grid_gives_each_job_a_stable_directory(tmp_path):
     ]
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
-    runs = sorted((tmp_path / "out" / "train" / "multirun" / "rendbev").glob("*/metrics.json"))
+    runs = sorted((tmp_path / "out" / "runs").glob("*/metrics.json"))  # the run store
     assert len(runs) == 2
     offsets = sorted(
         str(

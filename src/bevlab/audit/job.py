@@ -37,8 +37,8 @@ from bevlab.jobs import (
     build_task,
     check_job,
     estimate_class_weights,
-    field_dir,
     label_free_baselines,
+    shared_stage_dir,
     stage_config,
 )
 from bevlab.metrics import MaskedIoU
@@ -65,7 +65,9 @@ def rendering_stage(cfg: DictConfig) -> DictConfig:
         stage = stage_config(cfg, found[0][1])
         fields = [o for o in cfg.stages.values() if o.get("mode") == "density"]
         if fields and OmegaConf.select(stage, "renderer.density.checkpoint") is None:
-            ckpt = field_dir(stage_config(cfg, fields[0])) / "checkpoints" / "last.ckpt"
+            field = stage_config(cfg, fields[0])
+            field.pop("audit", None)  # the training's config, without the audit's block
+            ckpt = shared_stage_dir(field) / "checkpoints" / "last.ckpt"
             if not ckpt.is_file():
                 raise ValueError(
                     f"renderer.density.checkpoint: the recipe's density field is not trained "

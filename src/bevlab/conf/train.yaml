@@ -16,6 +16,12 @@ defaults:
   - profile: quick        # after _self_: a profile overrides sizes set above
 
 task_name: train
+hydra:                   # every training run in the run store (bevlab.runs): <outputs>/runs/<run key>
+  run:
+    dir: ${paths.output_dir}/runs/${run_key:}
+  sweep:
+    dir: ${paths.output_dir}/runs
+    subdir: ${run_key:}
 experiment: rendbev
 mode: rendbev            # rendbev | supervised | finetune
 init_ckpt: null          # finetune: the checkpoint to start from

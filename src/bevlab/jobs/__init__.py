@@ -26,7 +26,7 @@ from bevlab.jobs.evaluation import (
 )
 from bevlab.jobs.fit import estimate_class_weights, train_stage
 from bevlab.jobs.records import environment, peak_memory
-from bevlab.jobs.stages import field_dir, pretrain_dir, stage_config, train
+from bevlab.jobs.stages import shared_stage_dir, stage_config, train
 from bevlab.jobs.trainers import configure_process
 
 __all__ = [
@@ -43,12 +43,11 @@ __all__ = [
     "estimate_class_weights",
     "evaluate",
     "evaluate_job",
-    "field_dir",
     "flat_metrics",
     "label_free_baselines",
     "peak_memory",
     "predict",
-    "pretrain_dir",
+    "shared_stage_dir",
     "stage_config",
     "train",
     "train_stage",

@@ -1,42 +1,53 @@
 """Jobs and recipes: ``train`` runs one job, or a recipe's ``stages`` one after the other
 (e.g. a density field, RendBEV pretraining, then fine-tuning); the stages recipes share
-(pretraining, a density field) train once in stable directories keyed by what changes
-them, and every recipe on the same data and model reuses them."""
+(pretraining, a density field) are runs of the run store (``bevlab.runs``) under their
+own key, so every recipe whose stage computes the same reuses them."""
 
 from __future__ import annotations
 
-import json
 import logging
+import os
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from bevlab.config import short_hash
+from bevlab.config import config_hash
 from bevlab.data.datamodule import build_datamodule
 from bevlab.jobs.checks import check_job
 from bevlab.jobs.fit import train_stage
 from bevlab.jobs.records import write_json
 from bevlab.metrics import read_counts
-from bevlab.results import BadMetrics, read_metrics
-from bevlab.run_lock import hold_run_dir
+from bevlab.results import read_metrics
+from bevlab.runs import Run, store_root
 
 log = logging.getLogger(__name__)
 
 
-def train(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:
-    """One training job, or a recipe of ``stages`` (e.g. RendBEV pretraining, then fine-tuning).
+def train(cfg: DictConfig, run_dir: Path | None = None, callbacks: list | None = None) -> dict:
+    """One training job, or a recipe of ``stages`` (e.g. RendBEV pretraining, then
+    fine-tuning), in ``run_dir`` (default: the run store's ``<outputs>/runs/<run key>``,
+    ``bevlab.runs``); returns its metrics.
 
-    ``callbacks`` (e.g. a pruning callback) join the trainer of the job, or of the last stage.
-    The run directory is held for the job (``bevlab.run_lock``): a second process with
-    the same directory fails at once."""
+    The run store's policy: the directory is held for the job (a second process with the
+    same directory fails at once), a directory that holds another configuration is refused,
+    a run that finished there (its ``metrics.json`` checked at its last step) is reused, an
+    unfinished one resumes. ``callbacks`` (e.g. a pruning callback) join the trainer of the
+    job, or of the last stage."""
+    run = Run.of(cfg) if run_dir is None else Run(cfg, Path(run_dir))
     if not cfg.get("stages"):
         check_job(cfg)
-        with hold_run_dir(run_dir):
-            return train_stage(cfg, run_dir, callbacks)
-    for overrides in cfg.stages.values():
+    for overrides in (cfg.get("stages") or {}).values():
         check_job(stage_config(cfg, overrides))
-    with hold_run_dir(run_dir):
-        return train_recipe(cfg, run_dir, callbacks)
+    with run.claim():
+        problem = run.problem()
+        if problem is None:
+            log.info("%s: finished before; its result is reused", run.path)
+            return read_metrics(run.path / "metrics.json")
+        if problem != "missing":
+            log.warning("%s: training again (it resumes from its last checkpoint)", problem)
+        if not cfg.get("stages"):
+            return train_stage(cfg, run.path, callbacks)
+        return train_recipe(cfg, run.path, callbacks)
 
 
 def train_recipe(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:
@@ -56,15 +67,13 @@ def train_recipe(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) 
         if stage.mode == "density":
             if ckpt:
                 continue  # the pretraining given by path needs no field
-            stage_dir = field_dir(stage)
-            field_ckpt, done = train_shared_stage(stage, stage_dir)
+            field_ckpt, done, stage_dir = train_shared_stage(stage)
             metrics.update(stage_metrics(name, done))
         elif stage.mode == "rendbev":
             if ckpt:
-                stage_dirs[name] = str(Path(ckpt).parent.parent)
+                stage_dirs[name] = os.path.relpath(Path(ckpt).parent.parent, run_dir.parent)
                 continue  # pretraining given by path
-            stage_dir = pretrain_dir(stage)
-            ckpt, done = train_shared_stage(stage, stage_dir)
+            ckpt, done, stage_dir = train_shared_stage(stage)
             metrics.update(stage_metrics(name, done))
         else:
             if stage.mode == "finetune":
@@ -74,7 +83,7 @@ def train_recipe(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) 
             OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
             done = train_stage(stage, stage_dir, callbacks)
             metrics.update(stage_metrics(name, done))
-        stage_dirs[name] = str(stage_dir)
+        stage_dirs[name] = os.path.relpath(stage_dir, run_dir.parent)
         last_counts = read_counts(stage_dir / "counts.json")
         counts.update({f"{name}/{k}": v for k, v in last_counts.items()})
     # the recipe's result is its last stage's, also unprefixed (DESIGN "Outputs")
@@ -92,23 +101,25 @@ def train_recipe(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) 
     return metrics
 
 
-def train_shared_stage(stage: DictConfig, stage_dir: Path) -> tuple[str, dict]:
-    """Train a stage that recipes share in its stable directory, unless it finished there
-    (its ``metrics.json`` passes ``read_metrics`` at the stage's last step; a bad one is
-    named and the stage resumes); returns its last checkpoint and its metrics."""
-    with hold_run_dir(stage_dir, wait=True):
-        try:
-            return str(stage_dir / "checkpoints" / "last.ckpt"), read_metrics(
-                stage_dir / "metrics.json", int(stage.trainer.max_steps)
-            )
-        except FileNotFoundError:
-            pass
-        except BadMetrics as e:
-            log.warning("%s: training the stage again (it resumes from its last checkpoint)", e)
-        stage_dir.mkdir(parents=True, exist_ok=True)
-        OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
-        metrics = train_stage(stage, stage_dir)
-    return str(stage_dir / "checkpoints" / "last.ckpt"), metrics
+def shared_stage_dir(stage: DictConfig) -> Path:
+    """Where a stage that recipes share trains: the run store's directory of its key."""
+    return store_root(stage) / config_hash(stage)
+
+
+def train_shared_stage(stage: DictConfig) -> tuple[str, dict, Path]:
+    """Train a stage that recipes share as a run of its own key (``shared_stage_dir``;
+    waiting for a process training it already), unless it finished there; returns its
+    last checkpoint, its metrics and its directory."""
+    run = Run(stage, shared_stage_dir(stage))
+    with run.claim(wait=True):
+        problem = run.problem()
+        if problem is None:
+            metrics = read_metrics(run.path / "metrics.json")
+        else:
+            if problem != "missing":
+                log.warning("%s: training the stage again (it resumes)", problem)
+            metrics = train_stage(stage, run.path)
+    return str(run.path / "checkpoints" / "last.ckpt"), metrics, run.path
 
 
 def stage_metrics(name: str, metrics: dict) -> dict:
@@ -117,31 +128,11 @@ def stage_metrics(name: str, metrics: dict) -> dict:
 
 
 def stage_config(cfg: DictConfig, overrides) -> DictConfig:
-    """A copy of ``cfg`` without ``stages``, with a stage's dotted-key overrides applied."""
+    """A copy of ``cfg`` without ``stages`` and ``pretrained_ckpt`` (the recipe's), with a
+    stage's dotted-key overrides applied."""
     stage = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
     stage.pop("stages")
+    stage.pop("pretrained_ckpt", None)
     for key, value in overrides.items():
         OmegaConf.update(stage, key, value, force_add=True)
     return stage
-
-
-def stable_dir(stage: DictConfig, kind: str, blocks: tuple[str, ...]) -> Path:
-    """Stable directory ``<output_dir>/train/<kind>/<dataset>-<hash>`` of a stage that
-    several recipes share, keyed by the config ``blocks`` that change it and by the seed,
-    the target frames and the number of steps."""
-    keys = {k: OmegaConf.to_container(stage[k], resolve=True) for k in blocks}
-    keys["seed"] = stage.seed
-    keys["targets"] = OmegaConf.to_container(stage.ablation.targets, resolve=True)
-    keys["steps"] = stage.trainer.max_steps
-    h = short_hash(json.dumps(keys, sort_keys=True))
-    return Path(stage.paths.output_dir) / "train" / kind / f"{stage.dataset.name}-{h}"
-
-
-def pretrain_dir(stage: DictConfig) -> Path:
-    """A RendBEV pretraining, reused by every fine-tuning recipe on the same data and model."""
-    return stable_dir(stage, "pretrain", ("dataset", "model", "renderer", "loss", "optim"))
-
-
-def field_dir(stage: DictConfig) -> Path:
-    """A density field's training, reused by every recipe on the same data."""
-    return stable_dir(stage, "field", ("dataset", "field", "optim"))

@@ -1,6 +1,7 @@
 """``python -m bevlab.report [--profile quick] [--tables 3.1,4.2] [--seeds 3] [--no-train] [overrides]``
 (``make reproduce-tables PROFILE=...``): run the matrix of every results table (finished
-runs are reused, unfinished ones resumed), then write ``reports/<profile>/``: ``tables.md``
+runs are reused, unfinished ones resumed, finished ones exported to ``reports/runs/``,
+whose records a fresh clone reuses without training), then write ``reports/<profile>/``: ``tables.md``
 (thesis and bevlab numbers side by side, bevlab's with seeds and bootstrap intervals, data
 source, runs with wall time and hardware, the trend check by intervals), one CSV per table and the figures. Extra arguments are training
 overrides given to every run (e.g. ``trainer.accelerator=gpu``)."""
@@ -53,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     if n_seeds < 1:
         ap.error(f"--seeds: expected an integer >= 1, got {n_seeds}")
     seeds = {t.id: n_seeds for t in chosen if t.id in trends.TREND_TABLES}
-    jobs = matrix.plan(chosen, args.profile, sources, extra, seeds)
+    jobs = matrix.plan(chosen, args.profile, sources, extra, seeds, Path(args.out) / "runs")
     status = matrix.run_all(jobs, train=not args.no_train)
 
     out = Path(args.out) / args.profile

@@ -13,6 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from bevlab import runs  # noqa: E402
 from bevlab.report.values import RowValues  # noqa: E402
 
 Results = dict[str, list[RowValues]]
@@ -116,12 +117,9 @@ def qualitative_figure(run_dir: Path, out: Path, samples: int = 3) -> Path | Non
     from bevlab.jobs import build_datamodule, build_eval_task, predict
     from bevlab.visualise import bev_image
 
-    stages = run_dir / "stages.json"
-    if not stages.is_file():
-        return None
-    stage_dir = Path(json.loads(stages.read_text())["pretrain"])
-    ckpt = stage_dir / "checkpoints" / "last.ckpt"
-    if not ckpt.is_file():
+    stage_dir = runs.stage_dir(run_dir, "pretrain")
+    ckpt = None if stage_dir is None else stage_dir / "checkpoints" / "last.ckpt"
+    if ckpt is None or not ckpt.is_file():  # not finished, or read from its record
         return None
     cfg = OmegaConf.load(stage_dir / "config.yaml")
     dm = build_datamodule(cfg, "rendbev")
@@ -164,11 +162,11 @@ def qualitative_figure(run_dir: Path, out: Path, samples: int = 3) -> Path | Non
 def curve_file(run_dir: Path, prefix: str) -> Path | None:
     """The ``curve.json`` behind a row's numbers: a recipe stage's (``<stage>/val``, or
     the last stage for ``val``, from ``stages.json``) or the run's own."""
-    stages = run_dir / "stages.json"
-    if stages.is_file():
-        dirs = json.loads(stages.read_text())
+    dirs = runs.read_stages(run_dir)
+    if dirs:
         stage = prefix.split("/")[0] if prefix.endswith("/val") else list(dirs)[-1]
-        path = Path(dirs[stage]) / "curve.json" if stage in dirs else None
+        found = runs.stage_dir(run_dir, stage)
+        path = None if found is None else found / "curve.json"
     else:
         path = run_dir / "curve.json"
     return path if path is not None and path.is_file() else None

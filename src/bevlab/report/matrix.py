@@ -1,11 +1,14 @@
 """The run matrix of reproduce-tables: the unique training jobs of the tables, their data
 source, their stable directories, and running them one after the other.
 
-A job's directory is ``<outputs>/report/runs/<experiment>-<config hash>``: the hash of the
-composed, resolved config (``bevlab.config.config_hash``), so a finished run is found again
-by any later invocation, an interrupted one resumes from its last checkpoint, and a
-changed config (code, profile, overrides) gets a new directory: only what changed reruns.
-Each job runs ``bevlab-train`` (``python -m bevlab.cli.train``) in a child process (the command a user would type), its
+A job is a run of the run store (``bevlab.runs``: ``<outputs>/runs/<run key>``, the key
+being the hash of the composed, resolved config), so a run that ``bevlab-train``, a sweep or
+an earlier report finished is reused, an interrupted one resumes from its last checkpoint,
+and a changed config (code, profile, overrides) gets a new key: only what changed reruns. A
+run whose exported record (``<reports>/runs/<run key>/``, committed) matches is reused
+without training, so a fresh clone rebuilds the tables from the records; each run the
+report finishes or finds finished is exported there. Each job runs ``bevlab-train``
+(``python -m bevlab.cli.train``) in a child process (the command a user would type), its
 output in ``train.log``; ``report_run.json`` records the command, exit status, wall time,
 peak resident memory of the child and the hardware.
 """
@@ -21,11 +24,10 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from bevlab.config import config_hash
+from bevlab import runs
 from bevlab.formats.files import atomic_write_bytes
 from bevlab.jobs import environment
 from bevlab.report.tables import Run, Table, seeded
-from bevlab.results import BadMetrics, final_step, read_metrics
 from bevlab.sweep.trial import compose_train
 
 TRAIN_COMMAND = [sys.executable, "-m", "bevlab.cli.train"]  # bevlab-train
@@ -68,31 +70,27 @@ class Job:
     run: Run
     overrides: list[str]  # everything after bevlab-train
     cfg: DictConfig
-    run_dir: Path
+    stored: runs.Run  # its directory in the run store and its record
     tables: list[str] = field(default_factory=list)
-    _metrics: dict | None = field(default=None, repr=False)
 
     @property
     def name(self) -> str:
         return " ".join([f"+experiment={self.run.experiment}", *self.run.overrides])
 
+    @property
+    def run_dir(self) -> Path:
+        """Where the run's result is read from: its directory in the store, or its exported
+        record when only that holds one."""
+        return self.stored.finished_dir() or self.stored.path
+
     def metrics(self) -> dict | None:
-        """The run's ``metrics.json`` once it passes ``read_metrics`` at the run's last
-        step; None when there is none or a bad one (``metrics_problem`` says what)."""
-        return None if self.metrics_problem() else self._metrics
+        """The run's checked ``metrics.json`` (``runs.Run.metrics``), or None
+        (``metrics_problem`` says why)."""
+        return self.stored.metrics()
 
     def metrics_problem(self) -> str | None:
         """Why the run has no usable metrics: "missing", or the file and its problems."""
-        path = self.run_dir / "metrics.json"
-        if not path.is_file():  # (before final_step: a planned job may have no config yet)
-            return "missing"
-        try:
-            self._metrics = read_metrics(path, final_step(self.cfg))
-            return None
-        except FileNotFoundError:  # removed meanwhile
-            return "missing"
-        except BadMetrics as e:
-            return str(e)
+        return None if self.stored.finished_dir() is not None else self.stored.problem()
 
     def record(self) -> dict | None:
         f = self.run_dir / "report_run.json"
@@ -105,10 +103,12 @@ def plan(
     sources: dict[str, DataSource],
     extra: tuple[str, ...] = (),
     seeds: dict[str, int] | None = None,
+    records: Path | None = None,
 ) -> dict[Run, Job]:
     """The unique jobs of ``tables`` (a run shown by several tables is one job), in order;
     a table's runs are trained with ``seeds[table id]`` seeds (default 1): seed k > 0 is
-    the run with ``seed=k`` (``tables.seeded``)."""
+    the run with ``seed=k`` (``tables.seeded``); ``records``: the folder of exported run
+    records to reuse and export to."""
     if profile not in PROFILES:
         raise ValueError(f"PROFILE: expected one of {PROFILES}, got '{profile}'")
     jobs: dict[Run, Job] = {}
@@ -132,10 +132,7 @@ def plan(
                         *extra,
                     ]
                     cfg = compose_train(overrides)
-                    name = f"{run.experiment}-{config_hash(cfg)}"
-                    jobs[run] = Job(
-                        run, overrides, cfg, Path(cfg.paths.output_dir) / "report" / "runs" / name
-                    )
+                    jobs[run] = Job(run, overrides, cfg, runs.Run.of(cfg, records))
                 if t.id not in jobs[run].tables:
                     jobs[run].tables.append(t.id)
     return jobs
@@ -150,15 +147,11 @@ def hardware() -> str:
 
 def execute(job: Job) -> dict:
     """Train ``job`` in a child process; returns (and saves) its ``report_run.json``."""
-    job.run_dir.mkdir(parents=True, exist_ok=True)
-    cmd = [
-        *TRAIN_COMMAND,
-        *job.overrides,
-        f"hydra.run.dir={job.run_dir}",
-        "trainer.progress_bar=false",
-    ]
+    path = job.stored.path
+    path.mkdir(parents=True, exist_ok=True)
+    cmd = [*TRAIN_COMMAND, *job.overrides, f"hydra.run.dir={path}", "trainer.progress_bar=false"]
     t0 = time.time()
-    with open(job.run_dir / "train.log", "w") as log:
+    with open(path / "train.log", "w") as log:
         returncode = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT)
     # the run's own high-water mark (each stage's, in its metrics.json): the ru_maxrss of
     # a child also counts this process' memory at the fork
@@ -172,12 +165,12 @@ def execute(job: Job) -> dict:
         "environment": environment(),  # git commit, package versions, hardware
         "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
-    atomic_write_bytes(job.run_dir / "report_run.json", json.dumps(rec, indent=1).encode())
+    atomic_write_bytes(path / "report_run.json", json.dumps(rec, indent=1).encode())
     return rec
 
 
 def log_tail(job: Job, lines: int = 6) -> str:
-    f = job.run_dir / "train.log"
+    f = job.stored.path / "train.log"
     if not f.is_file():
         return ""
     return "\n".join(f.read_text(errors="replace").splitlines()[-lines:])
@@ -193,6 +186,7 @@ def run_all(jobs: dict[Run, Job], train: bool = True, echo=print) -> dict[Run, s
         problem = j.metrics_problem()
         if problem is None:
             status[j.run] = "reused"
+            export(j)
             continue
         todo.append(j)
         if problem != "missing":
@@ -216,13 +210,22 @@ def run_all(jobs: dict[Run, Job], train: bool = True, echo=print) -> dict[Run, s
         problem = job.metrics_problem()
         ok = rec["returncode"] == 0 and problem is None
         status[job.run] = "done" if ok else "failed"
+        if ok:
+            export(job)
         why = f"exit {rec['returncode']}" if rec["returncode"] else f"metrics: {problem}"
         echo(
             f"[report] run {i}/{len(todo)} {'finished' if ok else 'FAILED'}: {job.name} in "
             f"{format_duration(rec['wall_time_s'])}"
-            + ("" if ok else f" ({why}; {job.run_dir / 'train.log'}):\n{log_tail(job)}")
+            + ("" if ok else f" ({why}; {job.stored.path / 'train.log'}):\n{log_tail(job)}")
         )
     return status
+
+
+def export(job: Job) -> None:
+    """Export a finished run's record (``runs.Run.export``) unless it is one already, or
+    the report keeps none."""
+    if job.stored.records is not None and job.run_dir == job.stored.path:
+        job.stored.export()
 
 
 def format_duration(seconds: float) -> str:

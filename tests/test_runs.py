@@ -1,0 +1,94 @@
+"""The run store (``bevlab.runs``): one directory per run key for ``bevlab-train``, the
+report, the sweeps and the recipes' shared stages; records exported and reused."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from bevlab import runs
+from bevlab.jobs import shared_stage_dir, stage_config
+from bevlab.report import matrix, tables
+from bevlab.sweep.trial import compose_train
+from tests.helpers import run_entry, smoke_config
+
+
+def _common(tmp_path) -> list[str]:
+    return [
+        "dataset=synthetic_nuscenes",
+        "profile=smoke",
+        f"paths.output_dir={tmp_path}/out",
+        "paths.cache_dir=data/cache",
+    ]
+
+
+def test_a_run_made_by_bevlab_train_is_reused_by_the_report_and_rebuilt_from_its_record(
+    tmp_path, monkeypatch, capsys
+):
+    common = _common(tmp_path)
+    rendbev = compose_train(["+experiment=nuscenes_rendbev", *common])
+    code, err = run_entry("train", ["+experiment=nuscenes_rendbev", *common], monkeypatch, capsys)
+    assert code == 0, err
+    pretrained = runs.Run.of(rendbev).path
+    assert (pretrained / "metrics.json").is_file()
+    # Table 3.1's RendBEV run is the pretraining stage of the fine-tuning recipe: one run
+    recipe = compose_train(["+experiment=nuscenes_5pct", *common])
+    assert shared_stage_dir(stage_config(recipe, recipe.stages.pretrain)) == pretrained
+    ckpt_time = (pretrained / "checkpoints" / "last.ckpt").stat().st_mtime_ns
+    code, err = run_entry("train", ["+experiment=nuscenes_5pct", *common], monkeypatch, capsys)
+    assert code == 0, err
+    assert (pretrained / "checkpoints" / "last.ckpt").stat().st_mtime_ns == ckpt_time
+    stages = runs.read_stages(runs.Run.of(recipe).path)
+    assert stages == {
+        "pretrain": pretrained.name,
+        "finetune": f"{runs.Run.of(recipe).key}/finetune",
+    }
+
+    # the report plans the same command: reused, not trained, and exported
+    records = tmp_path / "reports" / "runs"
+    source = {"nuscenes": matrix.DataSource("nuscenes", ("dataset=synthetic_nuscenes",), "twin")}
+    extra = tuple(common[2:])
+    t31 = tables.by_id("3.1")
+
+    def plan():
+        jobs = matrix.plan([t31], "smoke", source, extra, records=records)
+        return {r: j for r, j in jobs.items() if r == tables.Run("nuscenes_5pct")}
+
+    jobs = plan()
+    (job,) = jobs.values()
+    assert job.stored.path == runs.Run.of(recipe).path
+    assert matrix.run_all(jobs, train=False, echo=lambda _: None) == {job.run: "reused"}
+    for rel in (job.stored.key, f"{job.stored.key}/finetune", pretrained.name):
+        assert (records / rel / "metrics.json").is_file(), rel
+        assert not (records / rel / "checkpoints").exists()
+
+    # a fresh clone: no outputs, the records only
+    shutil.rmtree(tmp_path / "out")
+    (job,) = plan().values()
+    assert job.run_dir == records / job.stored.key and job.metrics()["val/mIoU"] >= 0.0
+    assert runs.stage_dir(job.run_dir, "pretrain") == records / pretrained.name
+    assert (runs.stage_dir(job.run_dir, "pretrain") / "curve.json").is_file()
+
+
+def test_a_record_of_another_configuration_is_refused(tmp_path):
+    cfg = smoke_config(tmp_path)
+    record = tmp_path / "records" / runs.Run.of(cfg).key
+    record.mkdir(parents=True)
+    (record / "metrics.json").write_text(json.dumps({"step": 4, "val/mIoU": 0.1}))
+    other = smoke_config(tmp_path, ["seed=3"])
+    from omegaconf import OmegaConf
+
+    OmegaConf.save(other, record / "config.yaml", resolve=True)
+    with pytest.raises(ValueError, match="holds a run of another configuration"):
+        runs.Run.of(cfg, tmp_path / "records").finished_dir()
+
+
+def test_an_unfinished_run_is_not_exported(tmp_path):
+    cfg = smoke_config(tmp_path)
+    run = runs.Run.of(cfg, tmp_path / "records")
+    run.save_config()
+    with pytest.raises(ValueError, match="not exported, the run has no result \\(missing\\)"):
+        run.export()
+    assert runs.main(["export", str(run.path), "--to", str(tmp_path / "records")]) == 2
