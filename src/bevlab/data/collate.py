@@ -8,10 +8,12 @@ import logging
 
 import torch
 
+from bevlab.data.batch import Batch
+
 log = logging.getLogger(__name__)
 
 
-def collate(samples: list[dict]) -> dict:
+def collate(samples: list[dict]) -> Batch:
     """Stack tensors; ``meta`` becomes a list of dicts; skipped samples (bad files, with
     ``data.on_error=skip``) are dropped and their messages listed under ``skipped``. A
     batch of skipped samples only has ``meta == []``."""
@@ -19,7 +21,7 @@ def collate(samples: list[dict]) -> dict:
     out = {k: torch.stack([s[k] for s in good]) for k in (good[0] if good else {}) if k != "meta"}
     out["meta"] = [s["meta"] for s in good]
     out["skipped"] = [s["skipped"] for s in samples if "skipped" in s]
-    return out
+    return Batch(**out)
 
 
 def report_skipped(messages: list[str], where: str) -> None:

@@ -2,7 +2,7 @@
 
 A depth folder (e.g. ``<nuScenes root>/bevlab/depth/metric3d_giant2/``) holds
 ``<frame key>.png`` or ``<frame key>.npy`` and a ``meta.json`` that says how to read them;
-the reader never guesses from the files (formats.md, "Metric3D v2 depth"):
+the reader never guesses from the files (docs/formats.md, "Metric3D v2 depth"):
 
 - ``{"format": "png_uint16", "scale": s}``: 16-bit PNG, metres = value / s (Metric3D's
   demo writes s = 200, KITTI-style files s = 256); 0 = no depth;

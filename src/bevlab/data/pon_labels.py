@@ -1,5 +1,5 @@
 """PON's nuScenes BEV labels made from the map expansion, the annotated boxes and the
-keyframe's LiDAR (formats.md, "PON nuScenes BEV labels"), one 16-bit PNG per CAM_FRONT
+keyframe's LiDAR (docs/formats.md, "PON nuScenes BEV labels"), one 16-bit PNG per CAM_FRONT
 keyframe: ``python -m bevlab.data.prepare nuscenes_labels``, the same bit for bit as PON's
 ``scripts/make_nuscenes_labels.py`` (tom-roddick/mono-semantic-maps) on the same inputs.
 

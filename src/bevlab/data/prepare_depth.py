@@ -1,6 +1,6 @@
 """Monocular metric depth of every frame of a dataset with Metric3D v2, stored for RendBEV.
 
-Conventions (formats.md, "Metric3D v2 depth"): the ViT models take 616 x 1064 inputs: the
+Conventions (docs/formats.md, "Metric3D v2 depth"): the ViT models take 616 x 1064 inputs: the
 image is resized keeping its aspect ratio (K scaled with it) and padded with the mean
 colour; the network predicts depth for a canonical focal length of 1000 px, so metric
 z-depth = prediction x fx_scaled / 1000, clamped to [0, 300] m, then cropped back and

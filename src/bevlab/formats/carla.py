@@ -1,4 +1,4 @@
-"""CARLA sensor encodings and frames (formats.md, "CARLA sensors").
+"""CARLA sensor encodings and frames (docs/formats.md, "CARLA sensors").
 
 Conventions: CARLA's world and actor frames are left-handed, x forward, y right, z up
 (metres); ``Rotation(pitch, yaw, roll)`` in degrees with pitch > 0 nose up, yaw > 0
