@@ -11,7 +11,7 @@ SWEEP ?= sequence_length
 export WANDB_MODE ?= offline
 export PYTHONHASHSEED := 0
 
-.PHONY: install train test test-all test-gpu bench reproduce-tables audit calibrate sensitivity geometry sweep lint format preview clean
+.PHONY: install train test test-all test-gpu bench reproduce-tables audit calibrate sensitivity geometry sweep lint typecheck format preview clean
 
 install: $(STAMP)
 
@@ -63,6 +63,10 @@ sweep: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests
 	$(VENV)/bin/ruff format --check src tests
+
+# mypy on the packages [tool.mypy] names (pyproject.toml)
+typecheck: $(STAMP)
+	$(VENV)/bin/mypy
 
 format: $(STAMP)
 	$(VENV)/bin/ruff check --fix src tests

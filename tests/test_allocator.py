@@ -7,7 +7,7 @@ from pathlib import Path
 import torch
 
 from bevlab.allocator import keep_freed_memory, release_freed_memory
-from bevlab.bench import rss_mib
+from bevlab.bench.timing import rss_mib
 from bevlab.config import config_hash
 from bevlab.sweep.trial import compose_train
 
