@@ -57,7 +57,9 @@ def test_a_smoke_town_is_pinned_file_by_file(fresh, dataset):
         "digest": golden.combined(files),
     }
     pinned = (
-        json.loads(golden.GOLDEN.read_text()).get(dataset, {}) if golden.GOLDEN.is_file() else {}
+        json.loads(golden.GOLDEN.read_text()).get(dataset, {}).get("values", {})
+        if golden.GOLDEN.is_file()
+        else {}
     )
     if not golden.UPDATE and pinned.get("cache_key") == world.name:
         assert pinned.get("digest") == measured["digest"], (
@@ -70,14 +72,12 @@ def test_a_smoke_town_is_pinned_file_by_file(fresh, dataset):
 
 def test_a_smoke_training_is_pinned(trained):
     metrics = json.loads((trained / "metrics.json").read_text())
-    measured = {
+    digests = {
         "weights": golden.weights_digest(trained / "checkpoints" / "last.ckpt"),
         "metrics": golden.json_digest(golden.result_entries(metrics)),
         "counts": golden.json_digest(json.loads((trained / "counts.json").read_text())),
-        "val/mIoU": metrics["val/mIoU"],
-        "step": metrics["step"],
     }
-    golden.check("training", measured, RESULT_CHANGED)
+    golden.check("training", golden.result_entries(metrics), RESULT_CHANGED, digests)
 
 
 def test_a_smoke_evaluation_is_pinned(trained, fresh):
@@ -95,12 +95,11 @@ def test_a_smoke_evaluation_is_pinned(trained, fresh):
     out = fresh / "eval"
     out.mkdir()
     metrics = evaluate_job(cfg, out)
-    measured = {
+    digests = {
         "metrics": golden.json_digest(golden.result_entries(metrics)),
         "counts": golden.json_digest(json.loads((out / "counts.json").read_text())),
-        "val/mIoU": metrics["val/mIoU"],
     }
-    golden.check("evaluation", measured, RESULT_CHANGED)
+    golden.check("evaluation", golden.result_entries(metrics), RESULT_CHANGED, digests)
 
 
 def test_a_smoke_audit_is_pinned(fresh):
@@ -113,5 +112,4 @@ def test_a_smoke_audit_is_pinned(fresh):
     ]  # fmt: skip
     assert audit_main(overrides) == 0
     res = json.loads((fresh / "reports" / "audit" / "golden" / "audit.json").read_text())
-    measured = {"audit": golden.json_digest(res), "summary": res["summary"]}
-    golden.check("audit", measured, RESULT_CHANGED)
+    golden.check("audit", res["summary"], RESULT_CHANGED, {"audit": golden.json_digest(res)})
