@@ -47,7 +47,8 @@ def test_real_datasets_read_the_depth_of_the_ablations_model():
 
 def test_a_compiled_network_is_the_same_run_with_the_same_checkpoint_keys():
     from bevlab.config import config_hash
-    from bevlab.jobs import build_model
+    from bevlab.data.label_space import LabelSpace
+    from bevlab.jobs.build import build_model
     from bevlab.sweep.trial import compose_train
 
     eager_cfg = compose_train(["profile=smoke"])
@@ -57,14 +58,15 @@ def test_a_compiled_network_is_the_same_run_with_the_same_checkpoint_keys():
     assert config_hash(compose_train(["profile=smoke", "trainer.precision=bf16-mixed"])) != (
         config_hash(eager_cfg)
     )
-    eager, compiled = build_model(eager_cfg), build_model(compiled_cfg)
+    space = LabelSpace.of(eager_cfg.dataset)
+    eager, compiled = build_model(eager_cfg.model, space), build_model(compiled_cfg.model, space)
     assert compiled._compiled_call_impl is not None and eager._compiled_call_impl is None
     assert list(compiled.state_dict()) == list(eager.state_dict())
 
 
 def test_compiled_loss_terms_are_the_same_run():
     from bevlab.config import config_hash
-    from bevlab.jobs import build_task
+    from bevlab.jobs import build_job
     from bevlab.sweep.trial import compose_train
 
     assert compose_train(["profile=quick"]).loss.compile is True
@@ -72,7 +74,7 @@ def test_compiled_loss_terms_are_the_same_run():
     compiled_cfg = compose_train(["profile=smoke", "loss.compile=true"])
     assert eager_cfg.loss.compile is False  # tests run eager: compiling costs seconds
     assert config_hash(compiled_cfg) == config_hash(eager_cfg)
-    eager, compiled = build_task(eager_cfg, "rendbev"), build_task(compiled_cfg, "rendbev")
+    eager, compiled = build_job(eager_cfg).bev_task, build_job(compiled_cfg).bev_task
     assert all(t._compiled_call_impl is not None for t in compiled.loss_terms.values())
     assert all(t._compiled_call_impl is None for t in eager.loss_terms.values())
     assert list(compiled.state_dict()) == list(eager.state_dict())

@@ -6,7 +6,8 @@ import shutil
 
 import pytest
 
-from bevlab.data.check import check_job_data
+from bevlab.data import check
+from bevlab.jobs import build_job
 from tests.fixtures.kitti360 import write_kitti360
 from tests.fixtures.nuscenes import write_nuscenes
 from tests.helpers import smoke_config
@@ -18,16 +19,18 @@ def roots(tmp_path_factory):
     return {"nuscenes": write_nuscenes(tmp / "nuscenes"), "kitti360": write_kitti360(tmp / "kitti")}
 
 
-def _cfg(tmp_path, dataset, root, *overrides):
+def check_job_data(tmp_path, dataset, root, *overrides):
+    """(samples, problems) of the job's data on ``dataset`` at ``root``."""
     extra = ["dataset.version=v1.0-mini"] if dataset == "nuscenes" else []
-    return smoke_config(tmp_path, [f"dataset={dataset}", f"dataset.root={root}", *extra,
-                                   "dataset.image_size=[64,32]", *overrides])  # fmt: skip
+    cfg = smoke_config(tmp_path, [f"dataset={dataset}", f"dataset.root={root}", *extra,
+                                  "dataset.image_size=[64,32]", *overrides])  # fmt: skip
+    return check.check_job_data(build_job(cfg, network=False).datamodule)
 
 
 @pytest.mark.parametrize("dataset", ["nuscenes", "kitti360"])
 def test_complete_fixture_has_no_problem(tmp_path, roots, dataset):
     for mode in ("rendbev", "supervised"):
-        n, problems = check_job_data(_cfg(tmp_path, dataset, roots[dataset], f"mode={mode}"))
+        n, problems = check_job_data(tmp_path, dataset, roots[dataset], f"mode={mode}")
         assert n > 0 and problems == [], (mode, problems)
 
 
@@ -38,13 +41,13 @@ def test_nuscenes_lists_every_missing_group_with_its_command(tmp_path, roots):
     shutil.rmtree(root / "bevlab" / "pv")
     (root / "bevlab" / "depth" / "metric3d_giant2" / "sd_cam_0_6.png").unlink()
     next((root / "samples" / "CAM_FRONT").glob("*.jpg")).unlink()
-    n, problems = check_job_data(_cfg(tmp_path, "nuscenes", root))
+    n, problems = check_job_data(tmp_path, "nuscenes", root)
     text = "\n".join(problems)
     assert "train: depth in" in text and "prepare depth --root" in text  # rendbev's targets
     assert "train: " in text and "no precomputed pv for RendBEV" in text
     assert "val: PON BEV labels" in text or "train: PON BEV labels" not in text
     assert "images in " in text and "download nuScenes' samples/" in text
-    n, problems = check_job_data(_cfg(tmp_path, "nuscenes", root, "mode=supervised"))
+    n, problems = check_job_data(tmp_path, "nuscenes", root, "mode=supervised")
     assert any("PON BEV labels" in p and "prepare nuscenes_labels" in p for p in problems)
 
 
@@ -54,12 +57,12 @@ def test_kitti360_names_missing_labels_and_depth(tmp_path, roots):
     masks = sorted((root / "KITTI-360-BEV" / "bev_msk" / "bev_ortho").glob("*.png"))
     masks[0].unlink()
     shutil.rmtree(root / "bevlab" / "depth")
-    text = "\n".join(check_job_data(_cfg(tmp_path, "kitti360", root))[1])
+    text = "\n".join(check_job_data(tmp_path, "kitti360", root)[1])
     assert "no precomputed depth for RendBEV" in text and "prepare depth --dataset kitti360" in text
-    text = "\n".join(check_job_data(_cfg(tmp_path, "kitti360", root, "mode=supervised"))[1])
+    text = "\n".join(check_job_data(tmp_path, "kitti360", root, "mode=supervised")[1])
     assert "SkyEye's BEV labels" in text and "download KITTI-360-BEV" in text
 
 
 def test_a_missing_root_is_one_problem(tmp_path):
-    n, problems = check_job_data(_cfg(tmp_path, "nuscenes", tmp_path / "none"))
+    n, problems = check_job_data(tmp_path, "nuscenes", tmp_path / "none")
     assert n == 0 and len(problems) == 1 and "nuScenes not found at" in problems[0]

@@ -8,7 +8,7 @@ device cannot compute); it runs on a GPU in ``make test-gpu`` (``tests/gpu``).""
 import pytest
 import torch
 
-from bevlab.jobs import build_datamodule, build_task
+from bevlab.jobs import build_job
 from bevlab.metrics import MaskedIoU
 from tests.helpers import smoke_config
 
@@ -24,16 +24,17 @@ def _on(batch: dict, device: str) -> dict:
 )
 def test_supervised_step_and_metric_keep_to_the_batchs_device(tmp_path, overrides):
     cfg = smoke_config(tmp_path, overrides, cache="data/cache")
-    dm = build_datamodule(cfg, "supervised")
+    job = build_job(cfg, "supervised")
+    dm = job.datamodule
     dm.prepare_data()
     dm.setup("validate")
     batch = _on(next(iter(dm.split_dataloader("val"))), "meta")
-    task = build_task(cfg, "supervised").to("meta")
+    task = job.bev_task.to("meta")
     terms = task._losses(batch)
     task.total_loss(terms).backward()
     assert all(v.device.type == "meta" for v in terms.values())
     assert all(p.grad is not None and p.grad.device.type == "meta" for p in task.parameters())
-    iou = MaskedIoU(len(cfg.dataset.class_names), cfg.dataset.multilabel).to("meta")
+    iou = MaskedIoU(job.space.num_classes, job.space.multilabel).to("meta")
     iou.update(task(batch), batch["bev_target"], batch["bev_valid"])
     assert iou.tp.device.type == "meta"
 

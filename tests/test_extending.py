@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from bevlab.jobs import check_job, train
+from bevlab.jobs import build_job, check_job, train
 from tests.helpers import smoke_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -14,8 +14,6 @@ FILE = re.compile(r'```(python|yaml) title="([^"]+)"\n(.*?)```', re.S)
 
 
 def test_the_worked_examples_train_together(tmp_path, monkeypatch):
-    from bevlab.data.datamodule import build_datamodule
-
     files = FILE.findall((ROOT / "docs" / "extending.md").read_text())
     assert {name for _, name, _ in files} == {
         "folder_world.py", "dataset/folder_world.yaml", "focal.py", "loss/focal.yaml",
@@ -26,7 +24,7 @@ def test_the_worked_examples_train_together(tmp_path, monkeypatch):
         path = tmp_path / ("modules" if kind == "python" else "conf") / name
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
-    dm = build_datamodule(smoke_config(tmp_path), "rendbev")  # the user's data on disk
+    dm = build_job(smoke_config(tmp_path), network=False).datamodule  # the user's data on disk
     dm.prepare_data()
     monkeypatch.syspath_prepend(str(tmp_path / "modules"))
     monkeypatch.setenv("FOLDER_WORLD", str(dm.root))

@@ -42,11 +42,11 @@ def trained(fresh):
 
 @pytest.mark.parametrize("dataset", ["synthetic_nuscenes", "synthetic_kitti360"])
 def test_a_smoke_town_is_pinned_file_by_file(fresh, dataset):
-    from bevlab.data.datamodule import build_datamodule
+    from bevlab.jobs import build_job
     from bevlab.world.spec import FORMAT_VERSION
 
     cfg = smoke_config(fresh, [f"dataset={dataset}"], cache=f"{fresh}/cache")
-    dm = build_datamodule(cfg, "rendbev")
+    dm = build_job(cfg).datamodule
     dm.prepare_data()
     world = dm.root
     files = golden.file_digests(world)

@@ -8,31 +8,27 @@ from pathlib import Path
 import pytest
 import torch
 
-from bevlab.jobs import check_job
+from bevlab.jobs import build_job, check_job
 from bevlab.jobs.fit import StepTimer
-from bevlab.jobs.trainers import make_trainer
 from tests.helpers import smoke_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_a_datamodule_that_is_not_one_is_refused(tmp_path):
-    from bevlab.data.datamodule import build_datamodule
-
     cfg = smoke_config(tmp_path, ["+dataset.datamodule.foo=1"])
     with pytest.raises(Exception, match="foo"):
-        build_datamodule(cfg, "rendbev")
+        build_job(cfg)
     cfg = smoke_config(tmp_path, ["dataset.datamodule=null"])
     with pytest.raises(ValueError, match=r"dataset.datamodule: .* names no datamodule"):
-        build_datamodule(cfg, "rendbev")
+        build_job(cfg)
 
 
 def test_every_lightning_argument_reaches_the_trainer_and_unknown_ones_are_refused(tmp_path):
     cfg = smoke_config(
         tmp_path, ["+trainer.gradient_clip_val=1", "+trainer.accumulate_grad_batches=2"]
     )
-    check_job(cfg)
-    trainer = make_trainer(cfg, tmp_path, StepTimer())
+    trainer = check_job(cfg).trainers.fit(tmp_path, StepTimer())
     assert trainer.gradient_clip_val == 1 and trainer.accumulate_grad_batches == 2
     with pytest.raises(
         ValueError, match=r"trainer.no_such_key: not an argument of lightning.Trainer"
@@ -49,33 +45,30 @@ def test_loggers_and_callbacks_come_from_config_with_the_config_as_hyperparamete
     from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 
     cfg = smoke_config(tmp_path, ["logger=[csv,tensorboard]", "callbacks=lr_monitor"])
-    trainer = make_trainer(cfg, tmp_path, StepTimer())
+    trainer = build_job(cfg).trainers.fit(tmp_path, StepTimer())
     assert [type(lg) for lg in trainer.loggers] == [CSVLogger, TensorBoardLogger]
     assert any(isinstance(c, LearningRateMonitor) for c in trainer.callbacks)
     trainer.loggers[0].save()
     (hparams,) = tmp_path.rglob("hparams.yaml")
     assert "gradient" not in hparams.read_text() and "dataset:" in hparams.read_text()
-    assert (
-        make_trainer(smoke_config(tmp_path, ["logger=none"]), tmp_path, StepTimer()).loggers == []
-    )
+    none = build_job(smoke_config(tmp_path, ["logger=none"])).trainers
+    assert none.fit(tmp_path, StepTimer()).loggers == []
 
 
 def test_the_optimiser_and_schedule_are_partials_of_the_config(tmp_path):
-    from bevlab.jobs import build_task
-
     cfg = smoke_config(
         tmp_path,
         ["optim.optimizer._target_=torch.optim.SGD", "~optim.optimizer.weight_decay",
          "optim.optimizer.lr=0.5", "optim.scheduler.warmup_fraction=0.5"],
     )  # fmt: skip
-    opt = build_task(cfg, "rendbev").configure_optimizers()
+    opt = build_job(cfg).bev_task.configure_optimizers()
     assert isinstance(opt["optimizer"], torch.optim.SGD)
     # warm-up from 4 % over half of trainer.max_steps (4), then cosine to 0
     assert opt["optimizer"].param_groups[0]["lr"] == pytest.approx(0.5 * 0.04)
     with pytest.raises(ValueError, match=r"optim.scheduler.warmup_fraction"):
-        build_task(
-            smoke_config(tmp_path, ["optim.scheduler.warmup_fraction=1.5"]), "rendbev"
-        ).configure_optimizers()
+        build_job(
+            smoke_config(tmp_path, ["optim.scheduler.warmup_fraction=1.5"])
+        ).bev_task.configure_optimizers()
 
 
 def test_the_environment_is_recorded():
@@ -193,23 +186,21 @@ def test_entry_scripts_are_the_console_scripts(script):
 def test_class_weights_can_be_counted_on_the_rendered_pixels(tmp_path):
     """loss.count_on=rendered counts only the target pixels the renderer puts on the grid:
     fewer pixels than every PV pixel, and no sky (which never renders into the BEV)."""
-    from bevlab.data.datamodule import bev_grid, build_datamodule
-    from bevlab.jobs import build_task, estimate_class_weights
+    from bevlab.jobs import estimate_class_weights
     from bevlab.jobs.fit import training_targets
 
-    cfg = smoke_config(tmp_path)
-    dm = build_datamodule(cfg, "rendbev")
+    job = build_job(smoke_config(tmp_path), network=False)  # the weights need no network
+    dm = job.datamodule
     dm.prepare_data()
     dm.setup("fit")
-    task = build_task(cfg, "rendbev")
     sample = dm.train_set[0]
-    t_pv, v_pv = training_targets(task, sample, "pv")
-    t_r, v_r = training_targets(task, sample, "rendered", bev_grid(cfg))
+    t_pv, v_pv = training_targets(sample, job.space, job.supervision, "pv")
+    t_r, v_r = training_targets(sample, job.space, job.supervision, "rendered")
     assert 0 < v_r.sum() < v_pv.sum()
-    pv = estimate_class_weights(task, dm, tmp_path, max_samples=4)["bce"]["pos_weight"]
-    ren = estimate_class_weights(
-        task, dm, tmp_path, max_samples=4, count_on="rendered", grid=bev_grid(cfg)
-    )["bce"]["pos_weight"]
-    assert pv != ren and task.loss_terms["bce"].pos_weight.tolist() == ren
+    pv = estimate_class_weights(job, tmp_path, max_samples=4)["bce"]["pos_weight"]
+    ren = estimate_class_weights(job, tmp_path, max_samples=4, count_on="rendered")
+    assert pv != ren["bce"]["pos_weight"]
+    assert job.loss_terms is not None
+    assert job.loss_terms["bce"].pos_weight.tolist() == ren["bce"]["pos_weight"]
     with pytest.raises(ValueError, match=r"loss.count_on: expected one of \('pv', 'rendered'\)"):
-        estimate_class_weights(task, dm, tmp_path, count_on="bev")
+        estimate_class_weights(job, tmp_path, count_on="bev")

@@ -20,8 +20,9 @@ from bevlab.audit.coverage import labelled_pixels, observed_cells, true_cells, u
 from bevlab.audit.landing import CATEGORIES, LandingCounts, footprint_rings, target_points
 from bevlab.audit.optimum import fit_free_logits
 from bevlab.geometry import BEVGrid
-from bevlab.lit.task import BEVTask
+from bevlab.lit.supervision import RenderingSupervision
 from bevlab.losses import BalancedBCE
+from bevlab.losses.weighted import LossTerms
 from bevlab.render import DepthRenderer
 
 # an 8 x 8 grid of 1 m cells, 0-8 m ahead, 4 m either side
@@ -83,11 +84,12 @@ def box_batch(label_extra: int = 0, invalid: int = 0) -> dict:
     }
 
 
-def task(dynamic: torch.Tensor | None = None) -> BEVTask:
-    return BEVTask(
-        torch.nn.Identity(), DepthRenderer(GRID), {"bce": BalancedBCE(2)}, {"bce": 1.0},
-        "rendbev", 2, True, ["road", "box"], dynamic_classes=dynamic,
-    )  # fmt: skip
+def supervision(dynamic: torch.Tensor | None = None) -> RenderingSupervision:
+    return RenderingSupervision(DepthRenderer(GRID), multilabel=True, dynamic_classes=dynamic)
+
+
+def loss_terms() -> LossTerms:
+    return LossTerms({"bce": BalancedBCE(2)}, {"bce": 1.0})
 
 
 def test_down_camera_sees_each_cell_centre():
@@ -98,7 +100,9 @@ def test_down_camera_sees_each_cell_centre():
     assert torch.allclose(pts[0, 1, 1, 2], torch.tensor([8.5, 1.5, 0.0]), atol=1e-5)
 
 
-def agreement_of(b: dict, t: BEVTask) -> tuple[AgreementCounts, torch.Tensor, torch.Tensor]:
+def agreement_of(
+    b: dict, t: RenderingSupervision
+) -> tuple[AgreementCounts, torch.Tensor, torch.Tensor]:
     truth = truth_logits(b["bev_target"], True, 2)
     px, target, valid = t.supervised_pixels(b, truth)
     counts = AgreementCounts(2, ("all",))
@@ -108,7 +112,7 @@ def agreement_of(b: dict, t: BEVTask) -> tuple[AgreementCounts, torch.Tensor, to
 
 
 def test_agreement_of_the_true_box_counted_by_hand():
-    counts, used, seen = agreement_of(box_batch(label_extra=2), task())
+    counts, used, seen = agreement_of(box_batch(label_extra=2), supervision())
     # box pixels: 4 in target 0, rows 4-5 seen 2 rows lower in target 1 (v = 1, 2 -> rows
     # 8, 9: beyond the grid) ... target 1 sees cells 2..7 at v = 7..2: box rows 4, 5 at v = 5, 4
     assert counts.tp[0, 1] == 8 and counts.fp[0, 1] == 0 and counts.fn[0, 1] == 2
@@ -124,12 +128,12 @@ def test_agreement_of_the_true_box_counted_by_hand():
 
 def test_invalid_pixels_and_motion_masking_reduce_what_the_loss_observes():
     b = box_batch(invalid=3)
-    counts, _, seen = agreement_of(b, task())
+    counts, _, seen = agreement_of(b, supervision())
     assert counts.tp[0, 1] == 8 - 3
     truth = true_cells(b["bev_target"], b["bev_valid"], True, 2)
     assert (seen & truth)[0, 1].sum() == 4  # the 3 box cells are still seen by target 1
     # the box as a dynamic class: supervised on the reference frame only
-    _, _, seen = agreement_of(b, task(dynamic=torch.tensor([False, True])))
+    _, _, seen = agreement_of(b, supervision(dynamic=torch.tensor([False, True])))
     assert (seen & truth)[0, 1].sum() == 1 and seen[0, 0].all()
 
 
@@ -177,9 +181,9 @@ def test_landing_categories_counted_by_hand():
 
 def test_loss_optimum_recovers_the_box_from_exact_labels():
     b = box_batch()
-    t = task()
-    t.loss_terms["bce"].set_counts(torch.tensor([128.0, 8.0]), torch.tensor([128.0, 120.0]))
-    (logits,) = fit_free_logits(t, [b], (2, 8, 8), steps=40, lr=0.5)
+    terms = loss_terms()
+    terms["bce"].set_counts(torch.tensor([128.0, 8.0]), torch.tensor([128.0, 120.0]))
+    (logits,) = fit_free_logits(supervision(), terms, [b], (2, 8, 8), steps=40, lr=0.5)
     assert torch.equal(logits[0] > 0, b["bev_target"][0])
 
 

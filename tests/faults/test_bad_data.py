@@ -14,7 +14,7 @@ from bevlab.data.check import check_dataset
 from bevlab.data.collate import collate
 from bevlab.data.synthetic import SyntheticSequences, TargetConfig
 from bevlab.formats.encodings import write_png
-from bevlab.jobs import build_datamodule, train
+from bevlab.jobs import build_job, train
 from bevlab.world.writer import META_KEYS
 from tests.helpers import smoke_config
 
@@ -28,7 +28,7 @@ def _cfg(tmp, *overrides):
 @pytest.fixture(scope="module")
 def clean(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("bad")
-    dm = build_datamodule(_cfg(tmp), "rendbev")
+    dm = build_job(_cfg(tmp), network=False).datamodule
     dm.prepare_data()
     return dm.root
 

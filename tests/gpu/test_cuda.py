@@ -9,7 +9,7 @@ import sys
 import pytest
 import torch
 
-from bevlab.jobs import build_datamodule, build_task, evaluate, train
+from bevlab.jobs import build_job, evaluate, train
 from tests.helpers import smoke_config
 
 pytestmark = [
@@ -20,13 +20,13 @@ GPU = ["trainer.accelerator=gpu", "trainer.devices=1"]
 
 
 def _step(tmp_path, mode, overrides):
-    cfg = smoke_config(tmp_path, [*GPU, *overrides], cache="data/cache")
-    dm = build_datamodule(cfg, mode)
+    job = build_job(smoke_config(tmp_path, [*GPU, *overrides], cache="data/cache"), mode)
+    dm = job.datamodule
     dm.prepare_data()
     dm.setup("fit")
     batch = next(iter(dm.train_dataloader()))
     batch = {k: v.cuda() if torch.is_tensor(v) else v for k, v in batch.items()}
-    task = build_task(cfg, mode).cuda()
+    task = job.bev_task.cuda()
     terms = task._losses(batch)
     task.total_loss(terms).backward()
     return terms, task
@@ -52,14 +52,12 @@ def test_supervised_step_of_every_model_on_the_gpu(tmp_path, model):
 
 
 def test_evaluation_runs_the_model_on_the_gpu(tmp_path):
-    cfg = smoke_config(tmp_path, GPU, cache="data/cache")
-    dm = build_datamodule(cfg, "rendbev")
-    dm.prepare_data()
-    dm.setup("validate")
-    task = build_task(cfg, "rendbev")
+    job = build_job(smoke_config(tmp_path, GPU, cache="data/cache"))
+    job.datamodule.prepare_data()
+    job.datamodule.setup("validate")
     devices = []
-    hook = task.model.register_forward_hook(lambda m, i, o: devices.append(o.device.type))
-    res = evaluate(cfg, dm, task, "val")
+    hook = job.bev_task.model.register_forward_hook(lambda m, i, o: devices.append(o.device.type))
+    res = evaluate(job, "val")
     hook.remove()
     assert devices and set(devices) == {"cuda"}
     assert {"model", "IPM", "depth_unprojection"} <= set(res)

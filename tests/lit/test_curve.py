@@ -6,7 +6,7 @@ import json
 import pytest
 import torch
 
-from bevlab.jobs import train, train_stage
+from bevlab.jobs import check_job, train, train_stage
 from bevlab.lit.curve import plateau_gain
 from tests.helpers import smoke_config
 
@@ -62,9 +62,8 @@ def test_a_resumed_run_continues_its_curve(tmp_path, cache):
     first = json.loads((run / "curve.json").read_text())["points"]
     # the same run trained on to step 6 (by hand: the run store keys 6 steps apart):
     # resumes from the checkpoint at step 4
-    train_stage(
-        smoke_config(run, ["trainer.curve_every=2", "trainer.max_steps=6"], cache=str(cache)), run
-    )
+    cfg6 = smoke_config(run, ["trainer.curve_every=2", "trainer.max_steps=6"], cache=str(cache))
+    train_stage(check_job(cfg6), run)
     c = json.loads((run / "curve.json").read_text())
     assert [p["step"] for p in c["points"]] == [2, 4, 6]
     assert c["points"][:2] == first

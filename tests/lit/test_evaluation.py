@@ -5,28 +5,31 @@ per-sequence counts add up across shards."""
 import pytest
 import torch
 
-from bevlab.jobs import bev_grid, build_datamodule, build_task, evaluate
+from bevlab.jobs import build_job, evaluate
 from bevlab.metrics import MaskedIoU, SequenceCounts, confusion_counts
 from bevlab.models.baselines import LabelFreeBaselines
 from tests.helpers import smoke_config
 
 
+def prepared(tmp, overrides=()):
+    """A smoke RendBEV job, its validation split set up."""
+    job = build_job(smoke_config(tmp, overrides))
+    job.datamodule.prepare_data()
+    job.datamodule.setup("validate")
+    return job
+
+
 @pytest.fixture(scope="module")
-def job(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("eval")
-    cfg = smoke_config(tmp)
-    dm = build_datamodule(cfg, "rendbev")
-    dm.prepare_data()
-    dm.setup("validate")
-    torch.manual_seed(0)
-    return cfg, dm, build_task(cfg, "rendbev")
+def tmp(tmp_path_factory):
+    return tmp_path_factory.mktemp("eval")
 
 
-def test_scores_are_every_batch_scored_by_hand(job):
-    cfg, dm, task = job
-    res = evaluate(cfg, dm, task, "val")
-    C, ml = len(cfg.dataset.class_names), cfg.dataset.multilabel
-    baselines = LabelFreeBaselines(bev_grid(cfg), C, ml, cfg.eval.unproj_coarse)
+def test_scores_are_every_batch_scored_by_hand(tmp):
+    job = prepared(tmp)
+    dm, task, space = job.datamodule, job.bev_task, job.space
+    res = evaluate(job, "val")
+    C, ml = space.num_classes, space.multilabel
+    baselines = LabelFreeBaselines(space.grid, C, ml, job.cfg.eval.unproj_coarse)
     meters = {k: MaskedIoU(C, ml) for k in ("model", *baselines.names)}
     samples = 0
     task.model.eval()
@@ -47,18 +50,13 @@ def test_scores_are_every_batch_scored_by_hand(job):
         assert torch.equal(tp, m.tp), k
 
 
-def test_the_jobs_precision_reaches_the_model(job):
+def test_the_jobs_precision_reaches_the_model(tmp):
     """The hand-written loop that ran after fit ignored trainer.precision (and the
     devices); the predict loop runs the model under the job's autocast."""
-    cfg, dm, task = job
+    job = prepared(tmp, ["trainer.precision=bf16-mixed"])
     seen = []
-    hook = task.model.register_forward_hook(lambda m, i, o: seen.append(o.dtype))
-    try:
-        cfg.trainer.precision = "bf16-mixed"
-        res = evaluate(cfg, dm, task, "val")
-    finally:
-        hook.remove()
-        cfg.trainer.precision = "32-true"
+    job.bev_task.model.register_forward_hook(lambda m, i, o: seen.append(o.dtype))
+    res = evaluate(job, "val")
     assert seen and set(seen) == {torch.bfloat16}
     assert 0.0 <= float(res["model"]["miou"]) <= 1.0
 

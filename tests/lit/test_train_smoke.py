@@ -11,7 +11,7 @@ from omegaconf import OmegaConf
 
 from bevlab import runs
 from bevlab.config import register_resolvers
-from bevlab.jobs import build_datamodule, train, train_stage
+from bevlab.jobs import build_job, check_job, train, train_stage
 from tests.helpers import smoke_config
 
 CONF = str(Path(__file__).resolve().parents[2] / "src" / "bevlab" / "conf")
@@ -31,7 +31,7 @@ def test_rendbev_never_reads_bev_labels(shared, monkeypatch):
     from bevlab.data import synthetic
 
     cfg = _cfg(shared / "a")
-    dm = build_datamodule(cfg, "rendbev")
+    dm = build_job(cfg, network=False).datamodule
     dm.prepare_data()
     dm.setup("fit")
     reads = []
@@ -68,7 +68,7 @@ def test_train_smoke_writes_metrics_and_resumes(shared):
     cfg2 = _cfg(shared / "b", ["trainer.max_steps=6"])
     ck = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)
     assert ck["global_step"] == 4
-    m2 = train_stage(cfg2, run)
+    m2 = train_stage(check_job(cfg2), run)
     assert m2["step"] == 6
     assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["last.ckpt"]  # no -v1
 
@@ -233,9 +233,9 @@ def test_viewpoint_evaluation_reports_each_rig(shared):
 
 def test_viewpoint_evaluation_uses_the_fixed_rig_not_the_random_ones(tmp_path):
     cfg = _cfg(tmp_path, ["+experiment=vssim_random", "dataset=synthetic_vssim"])
-    train_dm = build_datamodule(cfg, "supervised")
-    assert train_dm.spec.rig_sampler is not None
-    dm = build_datamodule(cfg, "supervised", rig="heldout_yaw_p10")
+    job = build_job(cfg, network=False)
+    assert job.datamodule.spec.rig_sampler is not None
+    dm = job.viewpoints["heldout_yaw_p10"]
     assert dm.spec.rig_sampler is None and dm.spec.camera_rig().mount.yaw == 10.0
     assert list(dm.spec.splits) == ["val"]
 
@@ -304,14 +304,12 @@ def test_visualiser_renders_with_every_input_the_renderer_reads(shared, override
 def test_a_loss_term_that_cannot_be_compiled_names_the_key(shared):
     from torch._dynamo.exc import BackendCompilerFailed
 
-    from bevlab.jobs import build_task
-
-    cfg = _cfg(shared / "a")
-    dm = build_datamodule(cfg, "rendbev")
+    job = build_job(_cfg(shared / "a"))
+    dm = job.datamodule
     dm.prepare_data()
     dm.setup("fit")
     batch = next(iter(dm.train_dataloader()))
-    task = build_task(cfg, "rendbev")
+    task = job.bev_task
 
     def no_compiler(*args):  # what torch.compile raises without a C++ compiler
         raise BackendCompilerFailed("inductor", RuntimeError("no C++ compiler"), None)

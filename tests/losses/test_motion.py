@@ -113,7 +113,7 @@ def test_dynamic_probability_gates_the_flow_where_a_moving_class_is_predicted():
 
 def test_masking_what_moved_keeps_dynamic_classes_where_the_object_stood_still():
     from bevlab.geometry import BEVGrid, CameraMount, intrinsics_from_hfov
-    from bevlab.lit.task import BEVTask
+    from bevlab.lit.supervision import RenderingSupervision
     from bevlab.render import DepthRenderer
 
     grid = BEVGrid(x=(1.0, 17.0), y=(8.0, -8.0), resolution=0.5)
@@ -133,9 +133,10 @@ def test_masking_what_moved_keeps_dynamic_classes_where_the_object_stood_still()
     dynamic = torch.tensor([False, True])  # (road, car)
 
     def valid(moved_m):
-        task = BEVTask(torch.nn.Identity(), DepthRenderer(grid), {}, {}, "rendbev", 2, True,
-                       ["road", "car"], dynamic_classes=dynamic, moved_m=moved_m)  # fmt: skip
-        px, _, v = task.supervised_pixels(batch, torch.zeros(B, 2, *grid.shape))
+        supervision = RenderingSupervision(
+            DepthRenderer(grid), multilabel=True, dynamic_classes=dynamic, moved_m=moved_m
+        )
+        px, _, v = supervision.supervised_pixels(batch, torch.zeros(B, 2, *grid.shape))
         return px, v[0]
 
     px, everything = valid(None)

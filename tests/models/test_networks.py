@@ -9,8 +9,9 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from bevlab.config import register_resolvers
+from bevlab.data.label_space import LabelSpace
 from bevlab.geometry import CameraMount, intrinsics_from_hfov
-from bevlab.jobs import bev_grid, build_model
+from bevlab.jobs.build import build_model
 from bevlab.models.backbones import ImageEncoder
 
 CONF = str(Path(__file__).resolve().parents[2] / "src" / "bevlab" / "conf")
@@ -21,7 +22,8 @@ register_resolvers()
 def _model(name, *overrides):
     with initialize_config_dir(version_base="1.3", config_dir=CONF):
         cfg = compose("train", overrides=[f"model={name}", "profile=smoke", *overrides])
-    return build_model(cfg), bev_grid(cfg)
+    space = LabelSpace.of(cfg.dataset)
+    return build_model(cfg.model, space), space.grid
 
 
 @pytest.mark.parametrize("name", MODELS)

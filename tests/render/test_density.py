@@ -18,7 +18,7 @@ GRID = BEVGrid(x=(1.0, 33.0), y=(16.0, -16.0), resolution=0.5)
 def shared_smoke_batch(tmp_path_factory):
     """One training batch of the smoke KITTI-360-like world at 128x48 px in density mode
     (targets t-1, t, t+1 with the world's true depth)."""
-    from bevlab.jobs import build_datamodule
+    from bevlab.jobs import build_job
     from tests.helpers import smoke_config
 
     tmp = tmp_path_factory.mktemp("density")
@@ -33,7 +33,7 @@ def shared_smoke_batch(tmp_path_factory):
             "dataset.world.height=48",
         ],
     )
-    dm = build_datamodule(cfg, "density")
+    dm = build_job(cfg, "density").datamodule
     dm.prepare_data()
     dm.setup("fit")
     return next(iter(dm.train_dataloader()))

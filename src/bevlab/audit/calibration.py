@@ -118,7 +118,7 @@ def calibrate(cfg) -> dict:
     thesis' table of its scheme (see the module docstring)."""
     from omegaconf import OmegaConf, open_dict
 
-    from bevlab.jobs import build_datamodule, evaluate
+    from bevlab.jobs import build_job, evaluate
     from bevlab.report.tables import by_id
     from bevlab.report.values import paper_rows
 
@@ -137,11 +137,12 @@ def calibrate(cfg) -> dict:
     split = cfg.calibration.split
     with open_dict(cfg):
         cfg.data.max_val_samples = None  # the whole split
-    dm = build_datamodule(cfg, "supervised")
+    job = build_job(cfg, "eval")  # no weights: the baselines alone
+    dm = job.datamodule
     dm.prepare_data()
     dm.setup("validate")
-    res = evaluate(cfg, dm, None, split)
-    names = list(cfg.dataset.class_names)
+    res = evaluate(job, split)
+    names = list(job.space.class_names)
     paper = {p["method"]: p for p in paper_rows(table)}
     seqs = res["IPM"]["sequences"]
     totals = sum(seqs.counts.values())

@@ -5,6 +5,7 @@ from __future__ import annotations
 import torch
 
 from bevlab.audit.agreement import class_mask, id_onehot, target_classes
+from bevlab.lit.supervision import RenderingSupervision
 
 
 def labelled_pixels(
@@ -27,14 +28,16 @@ def used_pixels(
     return (t & class_mask(valid, num_classes)).sum(1).double()
 
 
-def observed_cells(task, batch: dict, shape: tuple[int, int, int, int]) -> torch.Tensor:
+def observed_cells(
+    supervision: RenderingSupervision, batch: dict, shape: tuple[int, int, int, int]
+) -> torch.Tensor:
     """(B, C, Hb, Wb) bool: the BEV cells of each class that some loss pixel of the batch
     samples (non-zero gradient of the rendered values under the loss's valid mask), with
-    the task's renderer and motion masking (``BEVTask.supervised_pixels``)."""
+    the job's renderer and motion masking (``RenderingSupervision.supervised_pixels``)."""
     ref = batch["image"]
     bev = torch.zeros(shape, device=ref.device, dtype=ref.dtype, requires_grad=True)
     with torch.enable_grad():
-        px, _, valid = task.supervised_pixels(batch, bev)
+        px, _, valid = supervision.supervised_pixels(batch, bev)
         mask = class_mask(valid, shape[1]).to(px.values.dtype)
         (px.values * mask).sum().backward()
     return bev.grad != 0

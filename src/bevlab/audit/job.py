@@ -31,16 +31,7 @@ from bevlab.audit.landing import LandingCounts, cell_values, target_points
 from bevlab.audit.optimum import fit_free_logits
 from bevlab.data.collate import collate
 from bevlab.data.synthetic import TargetConfig
-from bevlab.jobs import (
-    bev_grid,
-    build_datamodule,
-    build_task,
-    check_job,
-    estimate_class_weights,
-    label_free_baselines,
-    shared_stage_dir,
-    stage_config,
-)
+from bevlab.jobs import Job, check_job, estimate_class_weights, shared_stage_dir, stage_config
 from bevlab.metrics import MaskedIoU
 from bevlab.models.baselines import LabelFreeBaselines
 from bevlab.world.schemes import IGNORE
@@ -52,7 +43,7 @@ TRUE_GEOMETRY = ("synthetic", "vssim")  # ... and with true depth of every targe
 
 def rendering_stage(cfg: DictConfig) -> DictConfig:
     """The config whose rendering supervision is audited: ``cfg`` itself, or the RendBEV
-    stage of a recipe (its density field taken from the recipe's field stage)."""
+    stage of a recipe (its density field taken from the recipe's field stage), checked."""
     if "stages" not in cfg:
         stage = cfg
     else:
@@ -79,7 +70,6 @@ def rendering_stage(cfg: DictConfig) -> DictConfig:
         raise ValueError(
             f"mode: the audit measures rendering supervision (mode=rendbev), got '{stage.mode}'"
         )
-    check_job(stage)
     return stage
 
 
@@ -110,16 +100,22 @@ def run_audit(cfg: DictConfig, out_dir: Path, progress: bool = True) -> dict:
         if not isinstance(value, int) or isinstance(value, bool) or value < least:
             raise ValueError(f"audit.{key}: expected an integer >= {least}, got {value!r}")
     stage = rendering_stage(cfg)
-    kind, ml = stage.dataset.kind, bool(stage.dataset.multilabel)
-    names = list(stage.dataset.class_names)
-    objects = [names.index(c) for c in stage.dataset.object_classes]
-    layout = [i for i in range(len(names)) if i not in objects]
-    C, grid = len(names), bev_grid(stage)
+    job = check_job(stage, network=False)
+    supervision = job.supervision
+    assert supervision is not None
+    kind, space = stage.dataset.kind, job.space
+    ml, names, objects, layout = (
+        space.multilabel,
+        list(space.class_names),
+        space.objects,
+        space.layout,
+    )
+    C, grid = space.num_classes, space.grid
     out_dir.mkdir(parents=True, exist_ok=True)
 
-    dm = build_datamodule(stage, "rendbev")
+    dm = job.datamodule
     dm.prepare_data()
-    targets = TargetConfig(**OmegaConf.to_container(stage.ablation.targets, resolve=True))
+    targets = dm.targets
     training = dm.make_split(a.split, targets, train=False)
     if not getattr(training, "with_targets", True):
         raise ValueError(
@@ -142,14 +138,10 @@ def run_audit(cfg: DictConfig, out_dir: Path, progress: bool = True) -> dict:
         )  # fmt: skip
         readings["geometry"] = dm.make_split(a.split, exact, train=False).select(refs)
 
-    task = build_task(stage, "rendbev")
-    task.eval()
+    supervision.eval()
     dm.setup("fit")
-    weights = estimate_class_weights(
-        task, dm, out_dir, count_on=stage.loss.get("count_on", "pv"), grid=grid
-    )
-    output = getattr(task.renderer, "output", "logits")
-    s = task.ray_stride
+    weights = estimate_class_weights(job, out_dir, count_on=stage.loss.get("count_on", "pv"))
+    output, s = supervision.output, supervision.ray_stride
 
     def loader(ds) -> DataLoader:
         return DataLoader(ds, batch_size=a.batch_size, collate_fn=collate,
@@ -165,13 +157,13 @@ def run_audit(cfg: DictConfig, out_dir: Path, progress: bool = True) -> dict:
     n_opt = min(a.optimum_samples, len(refs))
 
     with Progress(disable=not progress, transient=True) as bar:
-        job = bar.add_task("audit: samples", total=len(refs))
+        samples = bar.add_task("audit: samples", total=len(refs))
         for batches in zip(*(loader(ds) for ds in readings.values())):
             b = dict(zip(readings, batches))
             tr = b["training"]
             truth = truth_logits(tr["bev_target"], ml, C)
             with torch.no_grad():
-                px, target, valid = task.supervised_pixels(tr, truth)
+                px, target, valid = supervision.supervised_pixels(tr, truth)
             pred = positives(px.values, ml, output)
             v = class_mask(valid, C)
             pts = target_points(tr["tgt_depth"], tr["tgt_K"], tr["T_ref_tgt"], tr["T_bev_cam"])
@@ -191,7 +183,7 @@ def run_audit(cfg: DictConfig, out_dir: Path, progress: bool = True) -> dict:
                 tr["tgt_semantics"][..., ::s, ::s], tr["tgt_valid"][..., ::s, ::s], ml, C
             )
             used += used_pixels(target, valid, ml, C)
-            seen = observed_cells(task, tr, tuple(truth.shape))
+            seen = observed_cells(supervision, tr, tuple(truth.shape))
             true = true_cells(tr["bev_target"], tr["bev_valid"], ml, C)
             observed += (seen & true).sum((0, 2, 3)).double()
             cells += true.sum((0, 2, 3)).double()
@@ -207,9 +199,9 @@ def run_audit(cfg: DictConfig, out_dir: Path, progress: bool = True) -> dict:
                     target_points(g["tgt_depth"], g["tgt_K"], g["T_ref_tgt"], g["T_bev_cam"]),
                     g["tgt_depth"],
                 )
-            bar.advance(job, len(tr["meta"]))
+            bar.advance(samples, len(tr["meta"]))
 
-        optimum = _optimum(stage, task, dm, a, refs[:n_opt], loader, bar)
+        optimum = _optimum(job, a, refs[:n_opt], loader, bar)
 
     scores = {k: {bn: c.scores(i) for i, bn in enumerate(BINS)} | {"all": c.scores()}
               for k, c in agree.items()}  # fmt: skip
@@ -255,22 +247,21 @@ def run_audit(cfg: DictConfig, out_dir: Path, progress: bool = True) -> dict:
     return result
 
 
-def _optimum(stage, task, dm, a, refs: list, loader, bar) -> dict:
+def _optimum(job: Job, a: DictConfig, refs: list, loader, bar) -> dict:
     """Free logits fitted to the training loss of ``refs`` (``optimum.fit_free_logits``),
     scored with the label-free baselines on the same samples."""
-    names = list(stage.dataset.class_names)
-    C, ml, grid = len(names), bool(stage.dataset.multilabel), bev_grid(stage)
-    objects = [names.index(c) for c in stage.dataset.object_classes]
-    layout = [i for i in range(C) if i not in objects]
-    targets = TargetConfig(**OmegaConf.to_container(stage.ablation.targets, resolve=True))
-    batches = list(loader(dm.make_split(a.split, targets, train=False).select(refs)))
-    job = bar.add_task("audit: loss optimum", total=a.optimum_steps)
+    space, dm = job.space, job.datamodule
+    C, ml, grid = space.num_classes, space.multilabel, space.grid
+    objects, layout = space.objects, space.layout
+    assert job.supervision is not None and job.loss_terms is not None
+    batches = list(loader(dm.make_split(a.split, dm.targets, train=False).select(refs)))
+    progress = bar.add_task("audit: loss optimum", total=a.optimum_steps)
     logits = fit_free_logits(
-        task, batches, (C, *grid.shape), a.optimum_steps, float(a.optimum_lr),
-        lambda step, loss: bar.advance(job),
+        job.supervision, job.loss_terms, batches, (C, *grid.shape), a.optimum_steps,
+        float(a.optimum_lr), lambda step, loss: bar.advance(progress),
     )  # fmt: skip
     eval_set = dm.make_split(a.split, TargetConfig(offsets=(0,), depth_source="pred"), train=False)
-    baselines = label_free_baselines(stage)
+    baselines = job.baselines
     meters = {k: MaskedIoU(C, ml) for k in ("optimum", *baselines.names)}
     predicted = torch.zeros(C, dtype=torch.float64)
     true = torch.zeros(C, dtype=torch.float64)

@@ -2,8 +2,8 @@
 
 What a perfect learner of the rendering loss would predict, without any network: one
 (C, Hb, Wb) tensor of logits per sample, optimised with Adam on the task's weighted loss
-terms over the samples' rendered target pixels (``BEVTask.supervised_pixels``), then
-scored against the BEV labels like a model.
+terms over the samples' rendered target pixels (``RenderingSupervision.supervised_pixels``),
+then scored against the BEV labels like a model.
 """
 
 from __future__ import annotations
@@ -12,9 +12,13 @@ from collections.abc import Callable
 
 import torch
 
+from bevlab.lit.supervision import RenderingSupervision
+from bevlab.losses.weighted import LossTerms
+
 
 def fit_free_logits(
-    task,
+    supervision: RenderingSupervision,
+    loss_terms: LossTerms,
     batches: list[dict],
     shape: tuple[int, int, int],
     steps: int,
@@ -22,8 +26,8 @@ def fit_free_logits(
     on_step: Callable[[int, float], None] | None = None,
 ) -> list[torch.Tensor]:
     """Logits (B_i, C, Hb, Wb) per batch, from zeros, after ``steps`` full-batch Adam steps
-    (learning rate ``lr``) on the mean over samples of the task's weighted loss
-    (``BEVTask.total_loss``); ``on_step(step, loss)`` after each step."""
+    (learning rate ``lr``) on the mean over samples of the weighted loss terms
+    (``LossTerms.total``); ``on_step(step, loss)`` after each step."""
     n = sum(len(b["meta"]) for b in batches)
     ref = batches[0]["image"]
     logits = [
@@ -36,12 +40,9 @@ def fit_free_logits(
             opt.zero_grad(set_to_none=True)
             total = 0.0
             for batch, p in zip(batches, logits):
-                px, target, valid = task.supervised_pixels(batch, p)
-                terms = {
-                    name: term(px.values[None], target, valid)
-                    for name, term in task.loss_terms.items()
-                }
-                loss = task.total_loss(terms) * (len(batch["meta"]) / n)
+                px, target, valid = supervision.supervised_pixels(batch, p)
+                terms = loss_terms.evaluate(px.values[None], target, valid)
+                loss = loss_terms.total(terms) * (len(batch["meta"]) / n)
                 loss.backward()
                 total += loss.detach()
             opt.step()

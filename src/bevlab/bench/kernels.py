@@ -116,12 +116,12 @@ def bench_lifting(device: str, sync) -> dict:
 
 def quick_render_sizes() -> tuple:
     """(grid, classes C, batch B, target H, W) of the default job at the quick profile."""
-    from bevlab.jobs import bev_grid
+    from bevlab.data.label_space import LabelSpace
     from bevlab.sweep.trial import compose_train
 
     cfg = compose_train(["profile=quick"])
-    w = cfg.dataset.world
-    return bev_grid(cfg), len(cfg.dataset.class_names), cfg.data.batch_size, w.height, w.width
+    w, space = cfg.dataset.world, LabelSpace.of(cfg.dataset)
+    return space.grid, space.num_classes, cfg.data.batch_size, w.height, w.width
 
 
 def render_loss_cost(grid, C, B, S, H, W, device, sync, renderer=None, repeats=5) -> float:

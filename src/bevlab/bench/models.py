@@ -23,13 +23,14 @@ def bench_one_model(name: str, size: str, device: str) -> dict:
     alone in its process (``--one-model name:size``). On CPU the memory is the highest
     rise of the resident set during the first inference (activations and workspace;
     ``peak_rss_rise``); on CUDA the peak allocated then (weights included)."""
-    from bevlab.jobs import build_model
+    from bevlab.data.label_space import LabelSpace
+    from bevlab.jobs.build import build_model
     from bevlab.sweep.trial import compose_train
 
     cfg = compose_train([f"model={name}", *SIZES[size]])
     d = cfg.dataset
     W, H = tuple(d.image_size) if "image_size" in d else (d.world.width, d.world.height)
-    model = build_model(cfg).to(device).eval()
+    model = build_model(cfg.model, LabelSpace.of(d)).to(device).eval()
     image = torch.rand(1, 3, H, W, device=device)
     K = intrinsics_from_hfov(64.0, W, H).to(device)[None]
     T = CameraMount(height=1.5).T_bev_cam().to(device)[None]

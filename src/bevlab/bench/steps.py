@@ -27,12 +27,13 @@ def bench_training_step(device: str, steps: int = 30) -> dict:
 
     import lightning as L
 
-    from bevlab.jobs import build_datamodule, build_task, estimate_class_weights
+    from bevlab.jobs import build_job, estimate_class_weights
     from bevlab.lit.callbacks import StepTimer
     from bevlab.sweep.trial import compose_train
 
     cfg = compose_train(["profile=quick", f"trainer.max_steps={steps}"])
-    dm = build_datamodule(cfg, "rendbev")
+    job = build_job(cfg, "rendbev")
+    dm = job.datamodule
     dm.prepare_data()
     dm.setup("fit")
     loader = dm.train_dataloader()
@@ -43,9 +44,9 @@ def bench_training_step(device: str, steps: int = 30) -> dict:
         n += len(next(it)["meta"])
     samples_per_s = n / (time.perf_counter() - t0)
     del it
-    task = build_task(cfg, "rendbev")
+    task = job.bev_task
     with tempfile.TemporaryDirectory() as tmp:
-        estimate_class_weights(task, dm, Path(tmp))
+        estimate_class_weights(job, Path(tmp))
     timer = StepTimer(skip=5)
     trainer = L.Trainer(
         accelerator="gpu" if device == "cuda" else "cpu",
@@ -83,7 +84,7 @@ def bench_volumetric_step(device: str, sync) -> dict:
 
     from hydra.utils import instantiate
 
-    from bevlab.jobs import build_datamodule, build_task
+    from bevlab.jobs import build_job
     from bevlab.sweep.trial import compose_train
 
     base = ["profile=quick", "+experiment=kitti360_rendbev", "dataset=synthetic_kitti360"]
@@ -101,12 +102,9 @@ def bench_volumetric_step(device: str, sync) -> dict:
                 sd = {f"field.{k}": v for k, v in field.state_dict().items()}
                 torch.save({"state_dict": sd}, ckpt)
                 cfg.renderer.density.checkpoint = str(ckpt)
-            dm = build_datamodule(cfg, "rendbev")
-            dm.prepare_data()
-            dm.setup("fit")
-            batch = next(iter(dm.train_dataloader()))
-            batch = {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
-            task = build_task(cfg, "rendbev").to(device).train()
+            job = build_job(cfg, "rendbev")
+            batch = first_batch(job, device)
+            task = job.bev_task.to(device).train()
             opt = torch.optim.AdamW([p for p in task.parameters() if p.requires_grad], 1e-4)
 
             def step(task=task, batch=batch, opt=opt):
@@ -136,18 +134,13 @@ def bench_step_options(device: str, sync, repeats: int = 5) -> dict:
     ``trainer.precision=bf16-mixed`` runs) and with the network compiled too
     (``model.compile=true``), timed interleaved so that the ratios share the machine's
     state; each variant's first step (compilation included) is reported apart."""
-    from bevlab.jobs import build_datamodule, build_task
+    from bevlab.jobs import build_job
     from bevlab.sweep.trial import compose_train
 
-    cfg = compose_train(["profile=quick"])
-    dm = build_datamodule(cfg, "rendbev")
-    dm.prepare_data()
-    dm.setup("fit")
-    batch = next(iter(dm.train_dataloader()))
-    batch = {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
+    batch = first_batch(build_job(compose_train(["profile=quick"]), "rendbev"), device)
 
     def stepper(overrides: list[str], bf16: bool = False):
-        task = build_task(compose_train(["profile=quick", *overrides]), "rendbev")
+        task = build_job(compose_train(["profile=quick", *overrides]), "rendbev").bev_task
         task = task.to(device).train()
         opt = torch.optim.AdamW([p for p in task.parameters() if p.requires_grad], 1e-4)
 
@@ -189,11 +182,9 @@ def bench_step_options(device: str, sync, repeats: int = 5) -> dict:
     return out
 
 
-def cached_batch(cfg, device: str) -> dict:
-    """The first training batch of ``cfg``'s datamodule, on ``device``."""
-    from bevlab.jobs import build_datamodule
-
-    dm = build_datamodule(cfg, "rendbev")
+def first_batch(job, device: str) -> dict:
+    """The first training batch of ``job``'s datamodule, on ``device``."""
+    dm = job.datamodule
     dm.prepare_data()
     dm.setup("fit")
     batch = next(iter(dm.train_dataloader()))

@@ -11,9 +11,7 @@ import time
 
 import torch
 
-from bevlab.bench.steps import (
-    cached_batch,
-)
+from bevlab.bench.steps import first_batch
 from bevlab.bench.timing import timed
 
 UTILISATION_VARIANTS = {  # name: (bf16 autocast, channels-last network and image)
@@ -31,7 +29,7 @@ def bench_utilisation(device: str, sync, rounds: int = 5) -> dict:
     trained by default and for bf16 autocast and channels-last memory, each alone and
     together; variants are timed interleaved, round by round, so their ratios share the
     machine's state."""
-    from bevlab.jobs import build_task
+    from bevlab.jobs import build_job
     from bevlab.sweep.trial import compose_train
     from bevlab.utilisation import (
         PHASES,
@@ -46,7 +44,7 @@ def bench_utilisation(device: str, sync, rounds: int = 5) -> dict:
     # without native bf16 (e.g. AVX2 only) a bf16 step takes minutes: not timed
     native_bf16 = out["peak/matmul_bf16_gflops"] > out["peak/matmul_fp32_gflops"]
     cfg = compose_train(["profile=quick"])
-    batch = cached_batch(cfg, device)
+    batch = first_batch(build_job(cfg, "rendbev"), device)
     phases, opt_bytes = {}, 0
     for name, (bf16, channels_last) in UTILISATION_VARIANTS.items():
         if bf16 and not native_bf16:
@@ -55,8 +53,7 @@ def bench_utilisation(device: str, sync, rounds: int = 5) -> dict:
                 f"{out['peak/matmul_fp32_gflops']:.0f}: no native bf16 here, not timed"
             )
             continue
-        torch.manual_seed(0)
-        task = build_task(cfg, "rendbev").to(device).train()
+        task = build_job(cfg, "rendbev").bev_task.to(device).train()  # seeded: the same weights
         b = dict(batch)
         if channels_last:
             task = task.to(memory_format=torch.channels_last)
@@ -101,14 +98,14 @@ def bench_utilisation(device: str, sync, rounds: int = 5) -> dict:
 def step_time(device: str, threads: int, steps: int = 4) -> float:
     """Median seconds of the default job's fp32 training step on ``threads`` threads (one
     cached batch); run alone in its process (``--step-time THREADS``)."""
-    from bevlab.jobs import build_task
+    from bevlab.jobs import build_job
     from bevlab.sweep.trial import compose_train
     from bevlab.utilisation import PHASES, step_phases
 
     torch.set_num_threads(threads)
-    cfg = compose_train(["profile=quick"])
-    batch = cached_batch(cfg, device)
-    task = build_task(cfg, "rendbev").to(device).train()
+    job = build_job(compose_train(["profile=quick"]), "rendbev")
+    batch = first_batch(job, device)
+    task = job.bev_task.to(device).train()
     opt = torch.optim.AdamW([p for p in task.parameters() if p.requires_grad], 1e-4)
     ph = step_phases(task, batch, opt)
     return timed(lambda: [ph[p]() for p in PHASES], repeats=steps, warmup=1)

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bevlab.data.datamodule import BEVDataModule
 from bevlab.formats.encodings import read_png
 from bevlab.world.schemes import IGNORE, get_scheme
 from bevlab.world.writer import FOLDERS, frame_problem, meta_problem
@@ -85,11 +86,8 @@ def check_dataset(root: Path) -> tuple[int, list[str]]:
     return len(seqs), problems
 
 
-def check_job_data(cfg) -> tuple[int, list[str]]:
-    """(samples, problems) of a real dataset for the job ``cfg`` (module docstring)."""
-    from bevlab.data.datamodule import build_datamodule
-
-    dm = build_datamodule(cfg, cfg.mode)
+def check_job_data(dm: BEVDataModule) -> tuple[int, list[str]]:
+    """(samples, problems) of a real dataset for a job's datamodule (module docstring)."""
     try:
         dm.prepare_data()
     except (FileNotFoundError, ValueError) as e:
@@ -111,12 +109,18 @@ def main(argv: list[str]) -> int:
         from omegaconf import OmegaConf
 
         from bevlab.config import compose_config
+        from bevlab.data.datamodule import build_datamodule
+        from bevlab.data.label_space import LabelSpace
         from bevlab.world.generate import cache_root
         from bevlab.world.spec import DatasetSpec
 
         cfg = compose_config("train", argv)
         if cfg.dataset.kind != "synthetic":
-            n, problems = check_job_data(cfg)
+            dm = build_datamodule(
+                cfg.dataset, cfg.data, cfg.ablation,
+                mode=cfg.mode, grid=LabelSpace.of(cfg.dataset).grid, seed=cfg.seed,
+            )  # fmt: skip
+            n, problems = check_job_data(dm)
             for p in problems:
                 print(p)
             print(

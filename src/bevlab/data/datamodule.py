@@ -402,36 +402,40 @@ class VSSimDataModule(BEVDataModule):
         )
 
 
-def bev_grid(cfg: DictConfig) -> BEVGrid:
-    """The dataset's BEV grid (``dataset.grid``: metres in the BEV frame)."""
-    g = cfg.dataset.grid
-    return BEVGrid(x=g.x, y=g.y, resolution=g.resolution, z=g.z)
-
-
-def build_datamodule(cfg: DictConfig, mode: str, rig: str | None = None) -> BEVDataModule:
+def build_datamodule(
+    dataset: DictConfig,
+    data: DictConfig,
+    ablation: DictConfig,
+    *,
+    mode: str,
+    grid: BEVGrid,
+    seed: int,
+    rig: str | None = None,
+) -> BEVDataModule:
     """``dataset.datamodule`` (its ``_target_``, a ``BEVDataModule``, with the dataset's
-    own arguments) given the job's mode, grid and ``data.*`` / ``ablation.*`` arguments;
-    with ``rig``, the val split alone, seen from that viewpoint (``eval.viewpoints``)."""
-    node = cfg.dataset.get("datamodule")
+    own arguments) given the job's mode, grid, seed and ``data.*`` / ``ablation.*``
+    arguments; with ``rig``, the val split alone, seen from that viewpoint
+    (``eval.viewpoints``)."""
+    node = dataset.get("datamodule")
     if node is None or not node.get("_target_"):
         raise ValueError(
-            f"dataset.datamodule: dataset '{cfg.dataset.name}' names no datamodule "
+            f"dataset.datamodule: dataset '{dataset.name}' names no datamodule "
             f"(expected a block with _target_: a bevlab.data.datamodule.BEVDataModule)"
         )
     # objects are passed after instantiation: Hydra would turn the grid into a config
     dm = instantiate(node, _partial_=True, _convert_="all")(
         mode=mode,
-        grid=bev_grid(cfg),
+        grid=grid,
         viewpoint=rig,
-        targets=OmegaConf.to_container(cfg.ablation.targets, resolve=True),
-        label_fraction=cfg.ablation.label_fraction,
-        batch_size=cfg.data.batch_size,
-        num_workers=cfg.data.num_workers,
-        seed=cfg.seed,
-        max_val_samples=cfg.data.max_val_samples,
-        curve_samples=cfg.data.get("curve_samples"),
-        on_error=cfg.data.get("on_error", "stop"),
-        target_images=mode == "density" or bool(cfg.data.get("target_images", False)),
+        targets=OmegaConf.to_container(ablation.targets, resolve=True),
+        label_fraction=ablation.label_fraction,
+        batch_size=data.batch_size,
+        num_workers=data.num_workers,
+        seed=seed,
+        max_val_samples=data.max_val_samples,
+        curve_samples=data.get("curve_samples"),
+        on_error=data.get("on_error", "stop"),
+        target_images=mode == "density" or bool(data.get("target_images", False)),
     )
     if not isinstance(dm, BEVDataModule):
         raise ValueError(

@@ -12,9 +12,9 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from bevlab.config import config_hash
-from bevlab.data.datamodule import build_datamodule
 from bevlab.jobs.checks import check_job
 from bevlab.jobs.fit import train_stage
+from bevlab.jobs.job import build_job
 from bevlab.jobs.records import write_json
 from bevlab.metrics import read_counts
 from bevlab.results import read_metrics
@@ -34,10 +34,10 @@ def train(cfg: DictConfig, run_dir: Path | None = None, callbacks: list | None =
     unfinished one resumes. ``callbacks`` (e.g. a pruning callback) join the trainer of the
     job, or of the last stage."""
     run = Run.of(cfg) if run_dir is None else Run(cfg, Path(run_dir))
-    if not cfg.get("stages"):
-        check_job(cfg)
+    job = None if cfg.get("stages") else check_job(cfg)
     for overrides in (cfg.get("stages") or {}).values():
-        check_job(stage_config(cfg, overrides))
+        # a stage's config gains the checkpoints of the stages before it: built again then
+        check_job(stage_config(cfg, overrides), untrained=True)
     with run.claim():
         problem = run.problem()
         if problem is None:
@@ -45,14 +45,13 @@ def train(cfg: DictConfig, run_dir: Path | None = None, callbacks: list | None =
             return read_metrics(run.path / "metrics.json")
         if problem != "missing":
             log.warning("%s: training again (it resumes from its last checkpoint)", problem)
-        if not cfg.get("stages"):
-            return train_stage(cfg, run.path, callbacks)
+        if job is not None:
+            return train_stage(job, run.path, callbacks)
         return train_recipe(cfg, run.path, callbacks)
 
 
 def train_recipe(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:
     """The stages of a checked recipe, one after the other (see ``train``)."""
-    build_datamodule(cfg, "rendbev")  # fails early on an unavailable dataset
     ckpt = cfg.get("pretrained_ckpt")
     field_ckpt = None  # a density stage's field, for the volumetric renderer of later stages
     metrics: dict = {}
@@ -81,7 +80,7 @@ def train_recipe(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) 
             stage_dir = run_dir / name
             stage_dir.mkdir(parents=True, exist_ok=True)
             OmegaConf.save(stage, stage_dir / "config.yaml", resolve=True)
-            done = train_stage(stage, stage_dir, callbacks)
+            done = train_stage(build_job(stage), stage_dir, callbacks)
             metrics.update(stage_metrics(name, done))
         stage_dirs[name] = os.path.relpath(stage_dir, run_dir.parent)
         last_counts = read_counts(stage_dir / "counts.json")
@@ -118,7 +117,7 @@ def train_shared_stage(stage: DictConfig) -> tuple[str, dict, Path]:
         else:
             if problem != "missing":
                 log.warning("%s: training the stage again (it resumes)", problem)
-            metrics = train_stage(stage, run.path)
+            metrics = train_stage(build_job(stage), run.path)
     return str(run.path / "checkpoints" / "last.ckpt"), metrics, run.path
 
 
@@ -131,6 +130,7 @@ def stage_config(cfg: DictConfig, overrides) -> DictConfig:
     """A copy of ``cfg`` without ``stages`` and ``pretrained_ckpt`` (the recipe's), with a
     stage's dotted-key overrides applied."""
     stage = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    assert isinstance(stage, DictConfig)
     stage.pop("stages")
     stage.pop("pretrained_ckpt", None)
     for key, value in overrides.items():

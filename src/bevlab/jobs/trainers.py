@@ -9,6 +9,7 @@ configs (several loggers at once: ``logger=[csv,wandb]``)."""
 from __future__ import annotations
 
 import inspect
+from dataclasses import dataclass
 from pathlib import Path
 
 import lightning as L
@@ -46,14 +47,12 @@ OWNED = {
 PLACEMENT = ("accelerator", "devices", "num_nodes", "strategy", "precision", "deterministic")
 
 
-def lightning_args(cfg: DictConfig) -> dict:
+def lightning_args(trainer: DictConfig) -> dict:
     """``trainer.*`` without bevlab's keys: Lightning ``Trainer`` arguments, checked by
     name against its signature (ValueError naming the key)."""
-    args = {
-        k: v
-        for k, v in OmegaConf.to_container(cfg.trainer, resolve=True).items()
-        if k not in BEVLAB_KEYS
-    }
+    container = OmegaConf.to_container(trainer, resolve=True)
+    assert isinstance(container, dict)
+    args = {str(k): v for k, v in container.items() if k not in BEVLAB_KEYS}
     accepted = set(inspect.signature(L.Trainer.__init__).parameters) - {"self"}
     for key in args:
         if key in OWNED:
@@ -67,13 +66,6 @@ def lightning_args(cfg: DictConfig) -> dict:
     return args
 
 
-def placement(cfg: DictConfig) -> dict:
-    """Where and how a job's Trainers run (accelerator, devices, nodes, strategy, precision,
-    determinism): the same for fitting and evaluation."""
-    args = lightning_args(cfg)
-    return {k: args[k] for k in PLACEMENT if k in args}
-
-
 def configure_process(trainer: DictConfig) -> None:
     """This process' CPU threads (``trainer.threads``) and allocator
     (``trainer.keep_freed_memory``: ``bevlab.allocator``); speed only, never results."""
@@ -82,90 +74,127 @@ def configure_process(trainer: DictConfig) -> None:
         keep_freed_memory()
 
 
-def learning_curve(cfg: DictConfig, run_dir: Path) -> LearningCurve | None:
-    """The run's learning curve (``bevlab.lit.curve``): BEV jobs with
-    ``trainer.curve_every`` > 0; None otherwise."""
-    every = cfg.trainer.get("curve_every", 0)
-    if cfg.mode == "density" or not every:
-        return None
-    return LearningCurve(
-        run_dir / "curve.json", every, cfg.data.get("curve_samples"), cfg.trainer.max_steps
-    )
+@dataclass
+class Trainers:
+    """How a job's Lightning Trainers are made, checked once (``of``): Lightning's
+    arguments of ``trainer.*`` (``args``) and bevlab's keys, the ``logger`` and
+    ``callbacks`` blocks, and the resolved config the loggers record. ``bev``: a BEV job
+    (the visualiser, the learning curve), not a density field's."""
 
+    args: dict
+    trainer: DictConfig
+    loggers: DictConfig | None
+    callbacks: DictConfig | None
+    hparams: dict
+    bev: bool
+    curve_samples: int | None
 
-def build_loggers(cfg: DictConfig, run_dir: Path) -> list:
-    """The loggers of the ``logger`` block (each a ``_target_``, saving into ``run_dir``),
-    with the resolved config logged to each as hyperparameters."""
-    loggers = [
-        instantiate(node, save_dir=str(run_dir))
-        for node in (cfg.get("logger") or {}).values()
-        if node is not None
-    ]
-    hparams = OmegaConf.to_container(cfg, resolve=True)
-    for logger in loggers:
-        logger.log_hyperparams(hparams)
-    return loggers
+    @classmethod
+    def of(cls, cfg: DictConfig, mode: str) -> Trainers:
+        """The Trainers of ``cfg``'s job in ``mode`` (``density``: no BEV callbacks)."""
+        hparams = OmegaConf.to_container(cfg, resolve=True)
+        assert isinstance(hparams, dict)
+        return cls(
+            args=lightning_args(cfg.trainer),
+            trainer=cfg.trainer,
+            loggers=cfg.get("logger"),
+            callbacks=cfg.get("callbacks"),
+            hparams=hparams,
+            bev=mode != "density",
+            curve_samples=cfg.data.get("curve_samples"),
+        )
 
+    @property
+    def max_steps(self) -> int:
+        return int(self.trainer.max_steps)
 
-def build_callbacks(cfg: DictConfig) -> list[L.Callback]:
-    """The callbacks of the ``callbacks`` block (each a ``_target_``)."""
-    return [instantiate(node) for node in (cfg.get("callbacks") or {}).values() if node is not None]
+    @property
+    def spawned(self) -> bool:
+        """The fit runs in spawned processes (``trainer.strategy=ddp_spawn``...): its
+        weights and step come back through its checkpoint."""
+        return "spawn" in str(self.args.get("strategy", ""))
 
+    @property
+    def placement(self) -> dict:
+        """Where and how the Trainers run (accelerator, devices, nodes, strategy, precision,
+        determinism): the same for fitting and evaluation."""
+        return {k: self.args[k] for k in PLACEMENT if k in self.args}
 
-def make_trainer(
-    cfg: DictConfig,
-    run_dir: Path,
-    timer: StepTimer,
-    callbacks: list | None = None,
-    curve: LearningCurve | None = None,
-) -> L.Trainer:
-    """The Lightning Trainer of a job: every Lightning argument of ``trainer.*``;
-    ``run_dir/checkpoints/last.ckpt`` every ``trainer.ckpt_every`` steps, when training
-    ends and on SIGTERM / Ctrl-C; the step timer, the visualiser (BEV jobs), a progress
-    bar, the configured loggers and callbacks and ``callbacks`` (e.g. a sweep's pruning);
-    with a ``curve``, validation (of the datamodule's ``curve_set``) every ``curve.every``
-    steps."""
-    last = run_dir / "checkpoints" / "last.ckpt"
-    callbacks = [
-        LastCheckpoint(last, cfg.trainer.ckpt_every),
-        SaveOnInterrupt(last),
-        timer,
-        *build_callbacks(cfg),
-        *(callbacks or []),
-        *([curve] if curve else []),
-    ]
-    if cfg.mode != "density":  # the visualiser draws BEV predictions
-        callbacks.append(Visualiser(str(run_dir), cfg.trainer.get("vis_every", 0)))
-    if cfg.trainer.progress_bar:
-        callbacks.append(L.pytorch.callbacks.RichProgressBar())
-    return L.Trainer(
-        **{
-            "num_sanity_val_steps": 0,
-            "log_every_n_steps": 10,
-            "enable_model_summary": False,
-            **lightning_args(cfg),
-        },
-        val_check_interval=curve.every if curve else None,
-        check_val_every_n_epoch=None,
-        limit_val_batches=1.0 if curve else 0,
-        logger=build_loggers(cfg, run_dir) or False,
-        callbacks=callbacks,
-        enable_progress_bar=cfg.trainer.progress_bar,
-        enable_checkpointing=False,  # LastCheckpoint writes the run's one checkpoint
-        default_root_dir=str(run_dir),
-        plugins=[AtomicCheckpointIO()],
-    )
+    def learning_curve(self, run_dir: Path) -> LearningCurve | None:
+        """The run's learning curve (``bevlab.lit.curve``): BEV jobs with
+        ``trainer.curve_every`` > 0; None otherwise."""
+        every = self.trainer.get("curve_every", 0)
+        if not self.bev or not every:
+            return None
+        return LearningCurve(run_dir / "curve.json", every, self.curve_samples, self.max_steps)
 
+    def build_loggers(self, run_dir: Path) -> list:
+        """The loggers of the ``logger`` block (each a ``_target_``, saving into
+        ``run_dir``), with the resolved config logged to each as hyperparameters."""
+        loggers = [
+            instantiate(node, save_dir=str(run_dir))
+            for node in (self.loggers or {}).values()
+            if node is not None
+        ]
+        for logger in loggers:
+            logger.log_hyperparams(self.hparams)
+        return loggers
 
-def eval_trainer(cfg: DictConfig, **kwargs) -> L.Trainer:
-    """The Trainer that scores evaluation splits: the job's placement (``placement``); no
-    logger, checkpoint or callback but the progress bar; ``kwargs``: further arguments."""
-    return L.Trainer(
-        **placement(cfg),
-        **kwargs,
-        logger=False,
-        callbacks=[L.pytorch.callbacks.RichProgressBar()] if cfg.trainer.progress_bar else [],
-        enable_progress_bar=cfg.trainer.progress_bar,
-        enable_checkpointing=False,
-        enable_model_summary=False,
-    )
+    def fit(
+        self,
+        run_dir: Path,
+        timer: StepTimer,
+        callbacks: list | None = None,
+        curve: LearningCurve | None = None,
+    ) -> L.Trainer:
+        """The fit's Trainer: every Lightning argument of ``trainer.*``;
+        ``run_dir/checkpoints/last.ckpt`` every ``trainer.ckpt_every`` steps, when training
+        ends and on SIGTERM / Ctrl-C; the step timer, the visualiser (BEV jobs), a progress
+        bar, the configured loggers and callbacks and ``callbacks`` (e.g. a sweep's
+        pruning); with a ``curve``, validation (of the datamodule's ``curve_set``) every
+        ``curve.every`` steps."""
+        last = run_dir / "checkpoints" / "last.ckpt"
+        progress = bool(self.trainer.progress_bar)
+        everything = [
+            LastCheckpoint(last, self.trainer.ckpt_every),
+            SaveOnInterrupt(last),
+            timer,
+            *(instantiate(n) for n in (self.callbacks or {}).values() if n is not None),
+            *(callbacks or []),
+            *([curve] if curve else []),
+        ]
+        if self.bev:  # the visualiser draws BEV predictions
+            everything.append(Visualiser(str(run_dir), self.trainer.get("vis_every", 0)))
+        if progress:
+            everything.append(L.pytorch.callbacks.RichProgressBar())
+        return L.Trainer(
+            **{
+                "num_sanity_val_steps": 0,
+                "log_every_n_steps": 10,
+                "enable_model_summary": False,
+                **self.args,
+            },
+            val_check_interval=curve.every if curve else None,
+            check_val_every_n_epoch=None,
+            limit_val_batches=1.0 if curve else 0,
+            logger=self.build_loggers(run_dir) or False,
+            callbacks=everything,
+            enable_progress_bar=progress,
+            enable_checkpointing=False,  # LastCheckpoint writes the run's one checkpoint
+            default_root_dir=str(run_dir),
+            plugins=[AtomicCheckpointIO()],
+        )
+
+    def eval(self, **kwargs) -> L.Trainer:
+        """A Trainer that scores evaluation splits: the job's placement; no logger,
+        checkpoint or callback but the progress bar; ``kwargs``: further arguments."""
+        progress = bool(self.trainer.progress_bar)
+        return L.Trainer(
+            **self.placement,
+            **kwargs,
+            logger=False,
+            callbacks=[L.pytorch.callbacks.RichProgressBar()] if progress else [],
+            enable_progress_bar=progress,
+            enable_checkpointing=False,
+            enable_model_summary=False,
+        )

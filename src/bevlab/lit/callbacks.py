@@ -77,7 +77,8 @@ class Visualiser(L.Callback):
             bev = pl_module(batch)[:1]
             panels = [batch["image"][0].permute(1, 2, 0).mul(255).byte().cpu().numpy()]
             panels.append(self._classes(bev[0], pl_module.multilabel)[::-1])
-            if pl_module.renderer is not None and "tgt_depth" in batch:
+            supervision = pl_module.supervision
+            if supervision is not None and "tgt_depth" in batch:
                 first = {k: v[:1] for k, v in batch.items() if torch.is_tensor(v)}
                 flow = (
                     pl_module.flow_head(
@@ -86,8 +87,8 @@ class Visualiser(L.Callback):
                     if pl_module.flow_head is not None
                     else None
                 )
-                pv, valid = pl_module.render(first, bev, flow)
-                s = pl_module.ray_stride
+                pv, valid = supervision.render(first, bev, flow)
+                s = supervision.ray_stride
                 tgt = batch["tgt_semantics"][0, 0][..., ::s, ::s]
                 mask = (valid[0, 0] & batch["tgt_valid"][0, 0, ::s, ::s]).cpu().numpy()[..., None]
                 panels.append(self._classes(pv[0, 0], pl_module.multilabel) * mask)

@@ -1,9 +1,10 @@
 """BEVTask: one LightningModule for RendBEV pretraining, supervised training and fine-tuning.
 
 Modes: ``rendbev`` (the BEV output is rendered into target views and supervised with PV
-targets; a batch that carries BEV labels is refused), ``supervised`` (BEV labels from
-scratch), ``finetune`` (supervised, initialised from ``init_ckpt``). Losses are named,
-weighted terms; validation accumulates masked IoU over the whole split.
+targets, ``bevlab.lit.supervision``; a batch that carries BEV labels is refused),
+``supervised`` (BEV labels from scratch), ``finetune`` (supervised, from weights the builder
+loaded). Losses are named, weighted terms (``LossTerms``); validation accumulates masked
+IoU over the whole split.
 """
 
 from __future__ import annotations
@@ -16,7 +17,9 @@ import torch
 from torch import nn
 from torch._dynamo.exc import BackendCompilerFailed
 
+from bevlab.data.batch import Batch
 from bevlab.data.collate import report_skipped
+from bevlab.data.label_space import LabelSpace
 from bevlab.lit.checkpointing import RandomStateInCheckpoint
 from bevlab.lit.schedule import (
     OptimiserFactory,
@@ -25,140 +28,68 @@ from bevlab.lit.schedule import (
     lightning_optimisation,
     warmup_cosine,
 )
-from bevlab.losses.motion import dynamic_probability, flow_smoothness, mask_dynamic
+from bevlab.lit.supervision import RenderingSupervision
+from bevlab.losses.motion import dynamic_probability, flow_smoothness
+from bevlab.losses.weighted import LossTerms
 from bevlab.metrics import MaskedIoU
 from bevlab.models.weights import load_prefixed_weights
-from bevlab.render.pixels import RenderedPixels
 
 log = logging.getLogger(__name__)
 
 
 class BEVTask(RandomStateInCheckpoint, L.LightningModule):
+    """The BEV network ``model`` on ``space`` (grid, classes, label kind) trained in
+    ``mode``: with ``supervision`` (RendBEV: rendered into target views) or on BEV labels,
+    by the weighted ``loss_terms``; ``flow_head`` (``+motion=flow``): a BEV flow on the
+    network's features that the renderer follows, its smoothness prior weighted by
+    ``flow_smoothness``, gated by the (detached) predicted probability of the (C,)
+    ``flow_gate`` classes. A non-finite loss stops the run or, ``on_nonfinite='skip'``,
+    skips the batch. The builder (``bevlab.jobs.build``) loads initial weights."""
+
     def __init__(
         self,
+        *,
         model: nn.Module,
-        renderer: nn.Module | None,
-        loss_terms: dict[str, nn.Module],
-        loss_weights: dict[str, float],
-        mode: str,
-        num_classes: int,
-        multilabel: bool,
-        class_names: list[str],
+        space: LabelSpace,
+        mode: str = "supervised",
+        supervision: RenderingSupervision | None = None,
+        loss_terms: LossTerms | None = None,
         optimizer: OptimiserFactory | None = None,
         scheduler: SchedulerFactory = warmup_cosine,
         max_steps: int = 1000,
-        init_ckpt: str | None = None,
         on_nonfinite: str = "stop",
-        dynamic_classes: torch.Tensor | None = None,
         flow_head: nn.Module | None = None,
         flow_smoothness: float = 0.0,
         flow_gate: torch.Tensor | None = None,
-        moved_m: float | None = None,
     ):
         super().__init__()
         if on_nonfinite not in ("stop", "skip"):
             raise ValueError(f"trainer.on_nonfinite: expected stop or skip, got '{on_nonfinite}'")
-        self.on_nonfinite, self.nonfinite_skipped = on_nonfinite, 0
-        self.skipped_samples: list[str] = []
         if mode not in ("rendbev", "supervised", "finetune"):
             raise ValueError(f"mode: expected rendbev, supervised or finetune, got '{mode}'")
-        if mode == "rendbev" and renderer is None:
+        if mode == "rendbev" and supervision is None:
             raise ValueError("mode=rendbev needs a renderer (config group 'renderer')")
-        self.model, self.renderer = model, renderer
-        # motion-aware RendBEV: (C,) bool of classes supervised on the reference frame only
-        # (masking), or a BEV flow head on the network's features that the renderer follows,
-        # optionally gated by the (detached) predicted probability of the (C,) flow_gate
-        # classes: zero where nothing that moves is predicted
-        # (with moved_m: masked only where the object seen moved more than moved_m metres
-        # between the reference and the target time, by the batch's tgt_speed)
-        self.dynamic_classes, self.moved_m = dynamic_classes, moved_m
+        self.on_nonfinite, self.nonfinite_skipped = on_nonfinite, 0
+        self.skipped_samples: list[str] = []
+        self.model, self.supervision = model, supervision
         self.flow_head, self.flow_gate = flow_head, flow_gate
-        self.loss_terms = nn.ModuleDict(loss_terms)
-        self.loss_weights = dict(loss_weights)
-        if flow_head is not None:
-            self.loss_weights["flow_smoothness"] = flow_smoothness
-        self.mode, self.num_classes, self.multilabel = mode, num_classes, multilabel
-        self.class_names = list(class_names)
+        self.flow_weight = {"flow_smoothness": float(flow_smoothness)} if flow_head else {}
+        self.loss_terms = loss_terms if loss_terms is not None else LossTerms({})
+        self.mode, self.space = mode, space
+        self.num_classes, self.multilabel = space.num_classes, space.multilabel
         self.make_optimizer = optimizer or default_optimiser(2e-3)
         self.make_scheduler, self.max_steps = scheduler, max_steps
-        self.val_iou = MaskedIoU(num_classes, multilabel)
+        self.val_iou = MaskedIoU(space.num_classes, space.multilabel)
         self.timing: dict[str, float] = {"forward": 0.0, "render_loss": 0.0, "n": 0}
-        if mode == "finetune":
-            if not init_ckpt:
-                raise ValueError(
-                    "mode=finetune needs init_ckpt (a RendBEV or supervised checkpoint path)"
-                )
-            self.load_model_weights(init_ckpt)
 
     def load_model_weights(self, path: str) -> None:
+        """The network's weights from a BEV task's checkpoint at ``path``."""
         load_prefixed_weights(
             self.model, path, "model.", "checkpoint does not match the model config"
         )
 
-    def forward(self, batch: dict) -> torch.Tensor:
+    def forward(self, batch: Batch) -> torch.Tensor:
         return self.model(batch["image"], batch["K"], batch["T_bev_cam"])
-
-    @property
-    def ray_stride(self) -> int:
-        """The renderer renders every s-th pixel of every s-th row of the targets."""
-        return getattr(self.renderer, "ray_stride", 1)
-
-    @property
-    def _object_aware(self) -> bool:
-        """The renderer reads the PV targets (object-aware rendering, ``render.segments``)."""
-        return getattr(self.renderer, "segments", None) is not None
-
-    def render(
-        self, batch: dict, bev: torch.Tensor, flow: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """``bev`` (B, C, Hb, Wb) rendered into the batch's target views: (B, S, C, H', W')
-        and valid (B, S, H', W'), with every input the renderer reads from the batch (the
-        world's occupancy, the target images, the PV targets) and the BEV flow."""
-        extra = {k: batch[k] for k in ("occupancy", "tgt_image") if k in batch}
-        if flow is not None:
-            extra.update(flow=flow, tgt_dt=batch["tgt_dt"])
-        if self._object_aware:
-            extra["tgt_semantics"] = batch["tgt_semantics"]
-        return self.renderer(
-            bev, batch["tgt_depth"], batch["tgt_K"], batch["T_ref_tgt"], batch["T_bev_cam"], **extra
-        )
-
-    def render_pixels(
-        self, batch: dict, bev: torch.Tensor, flow: torch.Tensor | None = None
-    ) -> RenderedPixels:
-        """What ``render`` gives, at the valid pixels only: the depth renderer samples
-        nothing else (``DepthRenderer.render_pixels``), another renderer's dense output
-        is packed."""
-        if not hasattr(self.renderer, "render_pixels"):
-            return RenderedPixels.from_dense(*self.render(batch, bev, flow))
-        extra = {"flow": flow, "tgt_dt": batch["tgt_dt"]} if flow is not None else {}
-        if self._object_aware:
-            extra["tgt_semantics"] = batch["tgt_semantics"]
-        return self.renderer.render_pixels(
-            bev, batch["tgt_depth"], batch["tgt_K"], batch["T_ref_tgt"], batch["T_bev_cam"], **extra
-        )
-
-    def supervised_pixels(
-        self, batch: dict, bev: torch.Tensor, flow: torch.Tensor | None = None
-    ) -> tuple[RenderedPixels, torch.Tensor, torch.Tensor]:
-        """What the rendering loss compares: ``bev`` rendered at the valid target pixels
-        (``render_pixels``: values (C, M)), their PV targets (1, C, M) bool or (1, M) ids
-        and the loss's valid mask (1, M), or (1, C, M) where motion masking drops dynamic
-        classes of non-reference frames (with ``moved_m``, only at pixels of objects that
-        moved). The losses read the M pixels as one batch."""
-        px = self.render_pixels(batch, bev, flow)
-        s = self.ray_stride
-        target = px.take(batch["tgt_semantics"][..., ::s, ::s])[None]
-        valid = px.take(batch["tgt_valid"][..., ::s, ::s])[None]
-        if self.dynamic_classes is not None:
-            kept = batch["tgt_is_ref"].flatten()[px.frame]
-            if self.moved_m is not None:  # and where the object seen did not move
-                dt = batch["tgt_dt"].abs().flatten()[px.frame]
-                kept = kept | (px.take(batch["tgt_speed"][..., ::s, ::s]) * dt <= self.moved_m)
-            valid = mask_dynamic(
-                target, valid, kept[None], self.dynamic_classes.to(valid.device), self.multilabel
-            )
-        return px, target, valid
 
     def _losses(self, batch: dict) -> dict[str, torch.Tensor]:
         t0 = time.perf_counter()
@@ -177,12 +108,13 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
                 raise RuntimeError(
                     "mode=rendbev received a batch with BEV labels: no BEV label may reach training"
                 )
-            px, target, valid = self.supervised_pixels(batch, bev, flow)
+            assert self.supervision is not None  # checked in __init__
+            px, target, valid = self.supervision.supervised_pixels(batch, bev, flow)
             pred = px.values[None]
         else:
             pred, target, valid = bev, batch["bev_target"], batch["bev_valid"]
         try:
-            out = {name: term(pred, target, valid) for name, term in self.loss_terms.items()}
+            out = self.loss_terms.evaluate(pred, target, valid)
         except BackendCompilerFailed as e:
             raise RuntimeError(
                 "loss.compile=true: compiling the loss terms failed (torch.compile needs a "
@@ -223,8 +155,9 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         return loss
 
     def total_loss(self, terms: dict[str, torch.Tensor]) -> torch.Tensor:
-        """The weighted sum of named loss terms (``loss.terms.<name>.weight``, 1 if unset)."""
-        return sum(self.loss_weights.get(n, 1.0) * v for n, v in terms.items())
+        """The weighted sum of named loss terms (``loss.terms.<name>.weight``, 1 if unset)
+        and the flow prior."""
+        return self.loss_terms.total(terms, self.flow_weight)
 
     def on_train_epoch_end(self) -> None:
         report_skipped(self.skipped_samples, f"epoch {self.current_epoch}")
@@ -238,7 +171,7 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
     def on_validation_epoch_end(self) -> None:
         res = self.val_iou.compute()
         self.log("val/mIoU", res["miou"], prog_bar=True)
-        for name, v in zip(self.class_names, res["iou"]):
+        for name, v in zip(self.space.class_names, res["iou"]):
             self.log(f"val/IoU/{name}", v)
         self.val_iou.reset()
 

@@ -114,7 +114,7 @@ def qualitative_figure(run_dir: Path, out: Path, samples: int = 3) -> Path | Non
     run has not finished."""
     from omegaconf import OmegaConf
 
-    from bevlab.jobs import build_datamodule, build_eval_task, predict
+    from bevlab.jobs import build_job, predict
     from bevlab.visualise import bev_image
 
     stage_dir = runs.stage_dir(run_dir, "pretrain")
@@ -122,11 +122,11 @@ def qualitative_figure(run_dir: Path, out: Path, samples: int = 3) -> Path | Non
     if ckpt is None or not ckpt.is_file():  # not finished, or read from its record
         return None
     cfg = OmegaConf.load(stage_dir / "config.yaml")
-    dm = build_datamodule(cfg, "rendbev")
-    dm.prepare_data()
-    dm.setup("validate")
-    C, ml = len(cfg.dataset.class_names), cfg.dataset.multilabel
-    (batch,), (logits,) = predict(cfg, dm, build_eval_task(cfg, str(ckpt)), "val", batches=1)
+    job = build_job(cfg, "eval", weights=str(ckpt))
+    job.datamodule.prepare_data()
+    job.datamodule.setup("validate")
+    C, ml = job.space.num_classes, job.space.multilabel
+    (batch,), (logits,) = predict(job, "val", batches=1)
     n = min(samples, len(batch["meta"]))
     preds = {
         "IPM": logits["IPM"],
