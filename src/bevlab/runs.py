@@ -64,6 +64,15 @@ class Run:
     def of(cls, cfg: DictConfig, records: Path | None = None) -> Run:
         return cls(cfg, store_root(cfg) / config_hash(cfg), records)
 
+    @classmethod
+    def at(cls, path: Path) -> Run:
+        """The run trained in ``path``, with the config it saved (ValueError naming the
+        file if that is not a mapping)."""
+        cfg = OmegaConf.load(Path(path) / "config.yaml")
+        if not isinstance(cfg, DictConfig):
+            raise ValueError(f"{path}/config.yaml: expected a mapping (a run's resolved config)")
+        return cls(cfg, Path(path))
+
     @property
     def key(self) -> str:
         return config_hash(self.cfg)
@@ -125,7 +134,9 @@ class Run:
         """Copy the finished run's ``RECORD_FILES`` (and its own stages') to
         ``<records>/<run key>/``, and export the shared stages it names in
         ``stages.json``; returns the record's folder."""
-        records = Path(records or self.records)
+        records = records or self.records
+        if records is None:
+            raise ValueError(f"{self.path}: not exported, no records folder given")
         problem = self.problem()
         if problem is not None:
             raise ValueError(f"{self.path}: not exported, the run has no result ({problem})")
@@ -136,7 +147,7 @@ class Run:
             if rel.startswith(f"{self.path.name}/"):
                 _copy_records(src, records / rel)
             elif (src / "config.yaml").is_file() and src.parent == self.path.parent:
-                Run(OmegaConf.load(src / "config.yaml"), src).export(records)
+                Run.at(src).export(records)
             else:
                 log.warning(
                     "%s: stage %s trained outside the store (%s): not exported", out, name, rel
@@ -183,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             return 2
         try:
-            out = Run(OmegaConf.load(path / "config.yaml"), path).export(args.to)
+            out = Run.at(path).export(args.to)
         except ValueError as e:
             print(f"python -m bevlab.runs: {e}", file=sys.stderr)
             return 2

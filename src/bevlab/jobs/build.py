@@ -105,11 +105,15 @@ def flow_parts(motion: DictConfig | None, space: LabelSpace, model: torch.nn.Mod
     none for another motion strategy or none."""
     if motion is None or motion.strategy != "flow":
         return {}
-    if not hasattr(model, "features"):
-        raise ValueError("motion.strategy=flow: the model must expose features() (BEVNetwork)")
+    channels = getattr(getattr(model, "decoder", None), "out_channels", None)
+    if not hasattr(model, "features") or not isinstance(channels, int):
+        raise ValueError(
+            "motion.strategy=flow: the model must expose features() and its decoder's "
+            "out_channels (a BEVNetwork)"
+        )
     gate = motion.get("dynamic_classes")
     return {
-        "flow_head": FlowHead(model.decoder.out_channels, motion.hidden),
+        "flow_head": FlowHead(channels, motion.hidden),
         "flow_smoothness": float(motion.smoothness),
         "flow_gate": None
         if gate is None

@@ -44,7 +44,7 @@ def predict(job: Job, split: str = "val", batches: int = 1) -> tuple[list[dict],
     """The first ``batches`` batches of a split and, for each, the BEV logits of the job's
     model (``model``, if any) and of the baselines, predicted in Lightning's predict loop
     on the job's placement (the figures' predictions are what ``evaluate`` scores)."""
-    model = copy.deepcopy(job.task.model) if job.task is not None else None
+    model = copy.deepcopy(job.bev_task.model) if job.task is not None else None
     out = job.trainers.eval(limit_predict_batches=batches).predict(
         MethodPredictions(model, job.baselines),
         dataloaders=job.datamodule.split_dataloader(split),
@@ -64,7 +64,7 @@ def evaluate(
     with tempfile.TemporaryDirectory(prefix="bevlab-eval-") as tmp:
         out = Path(tmp) / "results.json"
         # a copy: the predict loop moves its module to the devices and into eval mode
-        model = copy.deepcopy(job.task.model) if job.task is not None else None
+        model = copy.deepcopy(job.bev_task.model) if job.task is not None else None
         evaluation = SplitEvaluation(
             model, job.baselines, space.num_classes, space.multilabel, out, split
         )

@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import lightning as L
 import torch
@@ -75,7 +76,8 @@ def estimate_class_weights(
             c = count_multiclass(t, v, space.num_classes)
             counts = c if counts is None else counts + c
     out = {}
-    for name, term in job.loss_terms.items():
+    for name, module in job.loss_terms.items():
+        term: Any = module  # a term's weights are duck-typed: set_counts and its weights
         if space.multilabel and hasattr(term, "set_counts"):
             term.set_counts(pos, neg)
             out[name] = {"pos_weight": term.pos_weight.tolist()}

@@ -88,7 +88,7 @@ def cpu_model() -> str:
 def environment() -> dict:
     """Where this process runs: the bevlab code's git commit, the versions of the packages
     that decide results, Python, the platform and the hardware (CPU, cores, GPUs)."""
-    versions = {}
+    versions: dict[str, str | None] = {}
     for name in PACKAGES:
         try:
             versions[name] = metadata.version(name)

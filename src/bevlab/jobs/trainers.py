@@ -87,7 +87,7 @@ class Trainers:
     callbacks: DictConfig | None
     hparams: dict
     bev: bool
-    curve_samples: int | None
+    curve_samples: int | None  # None: the whole val split
 
     @classmethod
     def of(cls, cfg: DictConfig, mode: str) -> Trainers:

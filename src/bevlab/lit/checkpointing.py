@@ -26,7 +26,10 @@ import random
 import shutil
 import signal
 import threading
+from collections.abc import Callable
 from pathlib import Path
+from types import FrameType
+from typing import Any
 
 import lightning as L
 import torch
@@ -150,7 +153,7 @@ class SaveOnInterrupt(L.Callback):
         super().__init__()
         self.path = Path(path)
         self.sigterm = False
-        self._before = None
+        self._before: Callable[[int, FrameType | None], Any] | int | None = None
 
     def on_train_start(self, trainer: L.Trainer, pl_module) -> None:
         self.sigterm = False

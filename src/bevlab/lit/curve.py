@@ -41,7 +41,7 @@ class LearningCurve(L.Callback):
     module's logged ``val/*`` metrics) after each validation during fit and rewrites
     ``path`` (``curve.json``); its state (points, minutes) rides in the checkpoint."""
 
-    def __init__(self, path: Path, every: int, samples: int, max_steps: int):
+    def __init__(self, path: Path, every: int, samples: int | None, max_steps: int):
         super().__init__()
         self.path, self.every, self.samples, self.max_steps = Path(path), every, samples, max_steps
         self.points: list[dict] = []

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import cast
 
 import lightning as L
 import torch
@@ -25,6 +26,7 @@ from torch import nn
 from bevlab.data.collate import report_skipped
 from bevlab.formats.files import atomic_write_bytes
 from bevlab.metrics import MaskedIoU, SequenceCounts, confusion_counts
+from bevlab.models.baselines import LabelFreeBaselines
 
 
 def method_logits(model: nn.Module | None, baselines: nn.Module, batch: dict) -> dict:
@@ -59,7 +61,7 @@ class SplitEvaluation(L.LightningModule):
     def __init__(
         self,
         model: nn.Module | None,
-        baselines: nn.Module,
+        baselines: LabelFreeBaselines,
         num_classes: int,
         multilabel: bool,
         out: Path,
@@ -84,18 +86,20 @@ class SplitEvaluation(L.LightningModule):
             counts = confusion_counts(
                 p.float(), batch["bev_target"], batch["bev_valid"], self.multilabel
             )
-            self.meters[k].update(counts)
+            cast(MaskedIoU, self.meters[k]).update(counts)
             self.per_sequence[k].update(counts, seqs)
         return None
 
     def on_predict_epoch_end(self) -> None:
-        parts = [(self.per_sequence, self.skipped)]
+        parts: list = [(self.per_sequence, self.skipped)]
         if dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1:
             parts = [None] * dist.get_world_size()
             dist.all_gather_object(parts, (self.per_sequence, self.skipped))
         per_sequence = {k: SequenceCounts.merged([p[0][k] for p in parts]) for k in self.meters}
         seen = [k for k, s in per_sequence.items() if s.samples]  # the same on every rank
-        results = {k: self.meters[k].compute() for k in seen}  # a collective: every rank
+        results = {
+            k: cast(MaskedIoU, self.meters[k]).compute() for k in seen
+        }  # a collective: every rank
         self.results = {
             k: {
                 "iou": r["iou"].tolist(),

@@ -57,7 +57,11 @@ class RenderingSupervision(nn.Module):
         """``bev`` (B, C, Hb, Wb) rendered into the batch's target views: (B, S, C, H', W')
         and valid (B, S, H', W'), with every input the renderer reads from the batch (the
         world's occupancy, the target images, the PV targets) and the BEV flow."""
-        extra = {k: batch[k] for k in ("occupancy", "tgt_image") if k in batch}
+        extra: dict[str, torch.Tensor] = {}
+        if "occupancy" in batch:
+            extra["occupancy"] = batch["occupancy"]
+        if "tgt_image" in batch:
+            extra["tgt_image"] = batch["tgt_image"]
         if flow is not None:
             extra.update(flow=flow, tgt_dt=batch["tgt_dt"])
         if self.object_aware:
@@ -72,12 +76,13 @@ class RenderingSupervision(nn.Module):
         """What ``render`` gives, at the valid pixels only: the depth renderer samples
         nothing else (``DepthRenderer.render_pixels``), another renderer's dense output
         is packed."""
-        if not hasattr(self.renderer, "render_pixels"):
+        render_pixels = getattr(self.renderer, "render_pixels", None)
+        if render_pixels is None:
             return RenderedPixels.from_dense(*self.render(batch, bev, flow))
         extra = {"flow": flow, "tgt_dt": batch["tgt_dt"]} if flow is not None else {}
         if self.object_aware:
             extra["tgt_semantics"] = batch["tgt_semantics"]
-        return self.renderer.render_pixels(
+        return render_pixels(
             bev, batch["tgt_depth"], batch["tgt_K"], batch["T_ref_tgt"], batch["T_bev_cam"], **extra
         )
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import time
+from typing import cast
 
 import lightning as L
 import torch
@@ -32,6 +33,7 @@ from bevlab.lit.supervision import RenderingSupervision
 from bevlab.losses.motion import dynamic_probability, flow_smoothness
 from bevlab.losses.weighted import LossTerms
 from bevlab.metrics import MaskedIoU
+from bevlab.models.network import BEVNetwork
 from bevlab.models.weights import load_prefixed_weights
 
 log = logging.getLogger(__name__)
@@ -91,12 +93,13 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
     def forward(self, batch: Batch) -> torch.Tensor:
         return self.model(batch["image"], batch["K"], batch["T_bev_cam"])
 
-    def _losses(self, batch: dict) -> dict[str, torch.Tensor]:
+    def _losses(self, batch: Batch) -> dict[str, torch.Tensor]:
         t0 = time.perf_counter()
         flow = None
         if self.flow_head is not None and self.mode == "rendbev":
-            feats = self.model.features(batch["image"], batch["K"], batch["T_bev_cam"])
-            bev, raw_flow = self.model.head(feats), self.flow_head(feats)
+            net = cast(BEVNetwork, self.model)  # the builder checked it has features()
+            feats = net.features(batch["image"], batch["K"], batch["T_bev_cam"])
+            bev, raw_flow = net.head(feats), self.flow_head(feats)
             flow = raw_flow
             if self.flow_gate is not None:
                 flow = raw_flow * dynamic_probability(bev.detach(), self.flow_gate, self.multilabel)
@@ -127,7 +130,7 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         self.timing["n"] += 1
         return out
 
-    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor | None:
+    def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor | None:
         """The weighted sum of the loss terms. A non-finite term stops the run (the last
         checkpoint is kept) or, with ``on_nonfinite='skip'``, skips the batch (no
         optimiser step) and counts it. Samples dropped for bad files are collected in
@@ -163,7 +166,7 @@ class BEVTask(RandomStateInCheckpoint, L.LightningModule):
         report_skipped(self.skipped_samples, f"epoch {self.current_epoch}")
         self.skipped_samples = []
 
-    def validation_step(self, batch: dict, batch_idx: int) -> None:
+    def validation_step(self, batch: Batch, batch_idx: int) -> None:
         if not batch["meta"]:
             return
         self.val_iou.update(self(batch), batch["bev_target"], batch["bev_valid"])

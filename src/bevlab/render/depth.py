@@ -108,6 +108,8 @@ class DepthRenderer(nn.Module):
             depth = torch.where(depth > 0, depth + self.push / ray_len, depth)
         pts = torch.addcmul(T[..., None, :3, 3], depth[..., None], rays)  # (B, S, N, 3)
         if flow is not None:
+            if tgt_dt is None:
+                raise ValueError("a BEV flow needs tgt_dt, the targets' seconds from the reference")
             pts = self._displace(pts, flow, tgt_dt)
         uv, valid = bev_coordinates(pts, self.grid, self.z_band)  # (B, S, N, 2), (B, S, N)
         index = (valid & (depth > 0)).flatten().nonzero().squeeze(1)
@@ -120,9 +122,10 @@ class DepthRenderer(nn.Module):
                 "renderer.segments: object-aware rendering needs the PV targets "
                 "(tgt_semantics) and does not follow a BEV flow (motion.strategy=flow)"
             )
-        extent = self.segments.pixel_extent(tgt_semantics, self.multilabel, index)
-        obj, seg_uv, inside = self._segment_points(pts, rays, extent, index)
-        M, Kp = index.numel(), self.segments.samples
+        segments = self.segments
+        extent = segments.pixel_extent(tgt_semantics, self.multilabel, index)
+        obj, seg_uv, inside = self._segment_points(segments, pts, rays, extent, index)
+        M, Kp = index.numel(), segments.samples
         # the surface points and the segments' points in one sampling call (one atlas)
         both = sample_bev_at(
             bev,
@@ -133,13 +136,18 @@ class DepthRenderer(nn.Module):
         # points off the grid may sample a neighbouring map of the atlas: combine drops
         # them; a segment wholly off the grid keeps its surface point
         keep = inside.any(-1)
-        combined = self.segments.combine(seg[:, keep], inside[keep])
+        combined = segments.combine(seg[:, keep], inside[keep])
         return RenderedPixels(values.index_copy(1, obj[keep], combined), index, (B, S, H, W))
 
     def _segment_points(
-        self, pts: torch.Tensor, rays: torch.Tensor, extent: torch.Tensor, index: torch.Tensor
+        self,
+        segments: ObjectSegments,
+        pts: torch.Tensor,
+        rays: torch.Tensor,
+        extent: torch.Tensor,
+        index: torch.Tensor,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """The points of the object pixels' segments (``ObjectSegments``), which run
+        """The points of the object pixels' ``segments`` (``ObjectSegments``), which run
         horizontally away from the camera. pts, rays (B, S, N, 3): BEV-frame surface points
         and rays (metres per metre of z-depth); extent (M,) metres of BEV distance at the
         valid pixels ``index`` (M,). Returns the object pixels (Mo,) (positions among the
@@ -149,7 +157,7 @@ class DepthRenderer(nn.Module):
         at = index[obj]
         ray = rays.reshape(-1, 3)[at, :2]
         step = ray / ray.norm(dim=-1, keepdim=True).clamp(min=1e-6)  # (Mo, 2) BEV direction
-        along = extent[obj, None] * self.segments.fractions(pts.device, pts.dtype)  # (Mo, K) m
+        along = extent[obj, None] * segments.fractions(pts.device, pts.dtype)  # (Mo, K) m
         q = pts.reshape(-1, 3)[at, None, :2] + along[..., None] * step[:, None]  # (Mo, K, 2)
         uv, inside = bev_coordinates(q, self.grid)
         return obj, uv, inside

@@ -60,6 +60,7 @@ class ObjectSegments(nn.Module):
         self.samples, self.reduce = samples, reduce
         # (C + 1,) metres: one a class, then 0 for ids beyond the classes (255 ignore)
         extent = [float(extent_m.get(c, 0.0)) for c in class_names] + [0.0]
+        self.extent: torch.Tensor
         self.register_buffer("extent", torch.tensor(extent), persistent=False)
         self.objects = [(c, e) for c, e in enumerate(extent[:-1]) if e > 0]
 

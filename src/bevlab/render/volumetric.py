@@ -142,18 +142,20 @@ class VolumetricRenderer(nn.Module):
         that read them); valid where the ray has a finite geometry (depth > 0) and
         accumulates weight inside the BEV extent."""
         s = self.ray_stride
-        size = tuple(tgt_depth.shape[-2:])
+        rows, cols = tgt_depth.shape[-2:]
         tgt_depth = tgt_depth[..., ::s, ::s]
         B, S, H, W = tgt_depth.shape
         C = bev.shape[1]
         if self.output == "probs":
             bev = bev.sigmoid() if self.multilabel else bev.softmax(1)
         N = H * W
-        px = pixel_grid(*size, device=bev.device, dtype=bev.dtype)[::s, ::s].reshape(1, 1, -1, 2)
+        px = pixel_grid(rows, cols, device=bev.device, dtype=bev.dtype)[::s, ::s].reshape(
+            1, 1, -1, 2
+        )
         depth = tgt_depth.reshape(B, S, N)
         T = T_bev_cam[:, None] @ T_ref_tgt
         prepare = getattr(self.density, "prepare", None)
-        context = prepare(tgt_image, px[0, 0], size) if prepare is not None else None
+        context = prepare(tgt_image, px[0, 0], (rows, cols)) if prepare is not None else None
         outs, valids = [], []
         step = max(1, self.chunk // (B * S))  # pixels per chunk
         for lo in range(0, N, step):

@@ -79,7 +79,9 @@ class FieldDensity(nn.Module):
         return {"feats": feats, "uv": normalise_pixels(pixels, *size)}
 
     @torch.no_grad()
-    def forward(self, z: torch.Tensor, context: dict, rays: tuple[int, int], **_) -> torch.Tensor:
+    def forward(
+        self, z: torch.Tensor, context: dict, rays: tuple[int, int], **unused
+    ) -> torch.Tensor:
         """Densities (B, S, n, m) per metre at z-depths ``z`` (B, S, n, m) of rays lo:hi."""
         B, S, n, _ = z.shape
         uv = context["uv"][rays[0] : rays[1]].expand(B * S, n, 2)
