@@ -9,14 +9,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from bevlab.data.datamodule import Kitti360DataModule
-from bevlab.data.kitti360 import (
-    Kitti360Index,
-    Kitti360Sequences,
-    read_cam0_to_world,
-    read_perspective,
-)
-from bevlab.data.synthetic import TargetConfig
+from bevlab.data.frames import TargetConfig
+from bevlab.data.kitti360 import Kitti360DataModule, Kitti360Sequences
+from bevlab.data.kitti360_index import Kitti360Index, read_cam0_to_world, read_perspective
 from bevlab.geometry import BEVGrid
 from bevlab.world.schemes import SKYEYE_CLASSES
 from tests.fixtures.kitti360 import (

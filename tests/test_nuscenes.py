@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from bevlab.data.datamodule import NuScenesDataModule
-from bevlab.data.nuscenes import NuScenesIndex, NuScenesSequences, pon_scenes
-from bevlab.data.synthetic import TargetConfig, label_fraction
+from bevlab.data.frames import TargetConfig
+from bevlab.data.nuscenes import NuScenesDataModule, NuScenesIndex, NuScenesSequences, pon_scenes
+from bevlab.data.splits import label_fraction
 from tests.fixtures.nuscenes import FX, KEYFRAMES, SWEEPS, H, W, write_nuscenes
 
 ROOT = Path(__file__).resolve().parents[1]

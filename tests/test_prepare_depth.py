@@ -110,7 +110,8 @@ def test_missing_trainval_suggests_the_version_on_disk(setup, tmp_path, capsys):
 
 
 def test_kitti360_frames_with_a_pose_get_depth_the_reader_finds(setup, tmp_path):
-    from bevlab.data.kitti360 import Kitti360Index, Kitti360Sequences
+    from bevlab.data.kitti360 import Kitti360Sequences
+    from bevlab.data.kitti360_index import Kitti360Index
     from bevlab.geometry import BEVGrid
     from tests.fixtures import kitti360 as fx
 

@@ -9,7 +9,8 @@ import pytest
 import torch
 from PIL import Image
 
-from bevlab.data.kitti360 import Kitti360Index, Kitti360Sequences
+from bevlab.data.kitti360 import Kitti360Sequences
+from bevlab.data.kitti360_index import Kitti360Index
 from bevlab.data.nuscenes import NuScenesIndex, NuScenesSequences
 from bevlab.data.prepare import main
 from bevlab.geometry import BEVGrid

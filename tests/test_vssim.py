@@ -9,7 +9,8 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from bevlab.data.synthetic import SyntheticSequences, TargetConfig
+from bevlab.data.frames import TargetConfig
+from bevlab.data.synthetic import SyntheticSequences
 from bevlab.data.vssim import VSSimSequences, tag_lut
 from bevlab.formats import carla
 from bevlab.geometry import BEVGrid

@@ -12,7 +12,8 @@ import pytest
 
 from bevlab.data.check import check_dataset
 from bevlab.data.collate import collate
-from bevlab.data.synthetic import SyntheticSequences, TargetConfig
+from bevlab.data.frames import TargetConfig
+from bevlab.data.synthetic import SyntheticSequences
 from bevlab.formats.encodings import write_png
 from bevlab.jobs import build_job, train
 from bevlab.world.writer import META_KEYS

@@ -393,7 +393,8 @@ def test_config_confusions_relabel_a_class_and_leave_v1_hashes_alone(town):
 
 
 def test_speed_product_is_the_speed_of_the_moving_object_each_pixel_sees(town, tmp_path):
-    from bevlab.data.synthetic import SyntheticSequences, TargetConfig
+    from bevlab.data.frames import TargetConfig
+    from bevlab.data.synthetic import SyntheticSequences
     from bevlab.world.sequence import instance_speeds
 
     assert DatasetSpec.from_dict({"speed": False}).hash() == DatasetSpec().hash()

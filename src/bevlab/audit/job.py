@@ -30,7 +30,7 @@ from bevlab.audit.coverage import labelled_pixels, observed_cells, true_cells, u
 from bevlab.audit.landing import LandingCounts, cell_values, target_points
 from bevlab.audit.optimum import fit_free_logits
 from bevlab.data.collate import collate
-from bevlab.data.synthetic import TargetConfig
+from bevlab.data.frames import TargetConfig
 from bevlab.jobs import Job, check_job, estimate_class_weights, shared_stage_dir, stage_config
 from bevlab.metrics import MaskedIoU
 from bevlab.models.baselines import LabelFreeBaselines

@@ -1,11 +1,11 @@
-"""LightningDataModules: what every dataset shares (``BEVDataModule``), the synthetic
-world (``SyntheticDataModule``), nuScenes, KITTI-360 and VS-Sim; a job's datamodule is
-its dataset config's ``dataset.datamodule`` (``build_datamodule``)."""
+"""What every dataset's LightningDataModule shares (``BEVDataModule``: modes, the labelled
+fraction, evaluation splits, loaders, resuming mid-epoch); each dataset's own subclass
+lives beside its reader (``bevlab.data.synthetic``, ``nuscenes``, ``kitti360``, ``vssim``).
+A job's datamodule is its dataset config's ``dataset.datamodule`` (``build_datamodule``)."""
 
 from __future__ import annotations
 
 import abc
-from pathlib import Path
 
 import lightning as L
 import torch
@@ -14,37 +14,14 @@ from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader
 
 from bevlab.data.collate import collate
-from bevlab.data.kitti360 import SKYEYE_PITCH, Kitti360Index, Kitti360Sequences, labelled_ids
-from bevlab.data.nuscenes import (
-    PON_GRID,
-    SEMI_BEVSEG_KEYFRAMES,
-    NuScenesIndex,
-    NuScenesSequences,
-)
+from bevlab.data.frames import TargetConfig
 from bevlab.data.sampler import EpochShuffleSampler
-from bevlab.data.synthetic import (
-    SyntheticSequences,
-    TargetConfig,
-    check_label_fraction,
-    label_fraction,
-)
-from bevlab.data.vssim import VSSimSequences, viewpoint_name
+from bevlab.data.splits import check_label_fraction, label_fraction, spread_subset
 from bevlab.geometry import BEVGrid
-from bevlab.world.generate import cache_root, generate
-from bevlab.world.spec import DatasetSpec
 
 # training modes: RendBEV (no BEV labels), a density field's self-supervision (no BEV labels),
 # BEV-supervised from scratch, fine-tuning a checkpoint on BEV labels
 MODES = ("rendbev", "density", "supervised", "finetune")
-
-
-def spread_subset(ds, n: int | None):
-    """``n`` samples of ``ds`` spread evenly over its index (every sequence and town
-    represented), or ``ds`` itself when ``n`` is unset or not smaller."""
-    if not n or len(ds) <= n:
-        return ds
-    step = len(ds) / n
-    return ds.select([ds.index[int(i * step)] for i in range(n)])
 
 
 class BEVDataModule(L.LightningDataModule, abc.ABC):
@@ -175,231 +152,6 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
     def split_dataloader(self, split: str) -> DataLoader:
         """The whole evaluation split ``val`` or ``test`` (up to ``max_val_samples``)."""
         return self._loader(self.val_set if split == "val" else self.test_set, False)
-
-
-class SyntheticDataModule(BEVDataModule):
-    """The synthetic world: generated on first use into the cache keyed by the spec hash
-    (or read from ``root``); a ``viewpoint`` renders its val split from that rig."""
-
-    viewpoints = True
-
-    def __init__(
-        self,
-        world: dict,
-        cache_dir: str,
-        root: str | None = None,
-        gen_workers: int = 2,
-        viewpoint: str | None = None,
-        **kwargs,
-    ):
-        super().__init__(viewpoint=viewpoint, **kwargs)
-        world = dict(world)
-        if viewpoint is not None:  # a fixed viewpoint: no random rigs of training
-            world.update(rig=viewpoint, splits={"val": world["splits"]["val"]}, rig_sampler=None)
-        self.spec = DatasetSpec.from_dict(world)
-        self.root = Path(root) if root else cache_root(cache_dir, self.spec)
-        self.gen_workers = gen_workers
-
-    def prepare_data(self) -> None:
-        generate(self.spec, self.root, workers=self.gen_workers)
-
-    def has_split(self, split: str) -> bool:
-        return split in self.spec.splits
-
-    def make_split(self, split: str, targets: TargetConfig, train: bool) -> SyntheticSequences:
-        label_free = train and self.label_free
-        return SyntheticSequences(
-            self.root,
-            split,
-            targets,
-            load_bev=not label_free,
-            with_targets=label_free or not train,
-            seed=self.seed,
-            on_error=self.on_error,
-            load_occupancy=label_free and self.spec.occupancy,
-            target_images=self.target_images,
-            load_speed=self.spec.speed,
-        )
-
-
-class NuScenesDataModule(BEVDataModule):
-    """nuScenes in its native layout (``bevlab.data.nuscenes``): PON's train/val scenes,
-    Semi-BEVseg's label fractions (the first int(p * 40) keyframes of each scene); the
-    test split is PON's val."""
-
-    frames_per_sequence = SEMI_BEVSEG_KEYFRAMES
-
-    def __init__(
-        self,
-        root: str,
-        version: str = "v1.0-trainval",
-        labels_root: str | None = None,
-        size: tuple[int, int] = (896, 448),
-        depth_source: str = "metric3d_giant2",
-        pv_source: str = "pseudo",
-        target_frames: str = "keyframes",
-        **kwargs,
-    ):
-        super().__init__(**kwargs)
-        grid = self.grid
-        if grid is not None and (grid.x, grid.y, grid.resolution) != (
-            PON_GRID.x,
-            PON_GRID.y,
-            PON_GRID.resolution,
-        ):
-            raise ValueError(
-                f"dataset.grid: PON's labels are x {list(PON_GRID.x)}, y {list(PON_GRID.y)} at "
-                f"{PON_GRID.resolution} m (cell centres on PON's cell points, "
-                f"bevlab.data.pon_labels); got x {list(grid.x)}, y {list(grid.y)} at "
-                f"{grid.resolution} m"
-            )
-        self.target_frames = target_frames
-        self.root, self.version = Path(root), version
-        self.labels_root = Path(labels_root) if labels_root else self.root / "bevlab" / "pon_labels"
-        self.size, self.depth_source, self.pv_source = tuple(size), depth_source, pv_source
-
-    def prepare_data(self) -> None:
-        self.nusc = NuScenesIndex(self.root, self.version)
-
-    def has_split(self, split: str) -> bool:
-        return split != "test"
-
-    def make_split(self, split: str, targets: TargetConfig, train: bool) -> NuScenesSequences:
-        if not hasattr(self, "nusc"):
-            self.prepare_data()
-        label_free = train and self.label_free
-        rendering_inputs = (self.root / "bevlab" / "depth" / self.depth_source).is_dir()
-        return NuScenesSequences(
-            self.nusc,
-            split,
-            self.labels_root,
-            size=self.size,
-            targets=targets,
-            load_bev=not label_free,
-            with_targets=label_free or (not train and rendering_inputs),
-            depth_source=self.depth_source,
-            pv_source=self.pv_source,
-            seed=self.seed,
-            on_error=self.on_error,
-            target_images=self.target_images,
-            target_frames=self.target_frames,
-        )
-
-
-class Kitti360DataModule(BEVDataModule):
-    """KITTI-360 with SkyEye's KITTI-360-BEV labels (``bevlab.data.kitti360``): SkyEye's
-    train/val splits; the labelled fraction is SkyEye's percentage file (``fraction_rule:
-    skyeye``) or bevlab's rules over the train split; the test split is val."""
-
-    def __init__(
-        self,
-        root: str,
-        labels_root: str | None,
-        class_names: list[str],
-        size: tuple[int, int] = (1408, 384),
-        camera_height: float = 1.55,
-        camera_pitch: float = SKYEYE_PITCH,
-        label_resolution: float = 25.0 / 336.0,
-        depth_source: str = "metric3d_giant2",
-        pv_root: str | None = None,
-        pv_source: str = "s4c",
-        pv_format: str = "s4c",
-        pv_to_bev: dict | None = None,
-        **kwargs,
-    ):
-        super().__init__(**kwargs)
-        self.root = Path(root)
-        self.labels_root = Path(labels_root) if labels_root else self.root / "KITTI-360-BEV"
-        self.reader = dict(
-            grid=self.grid,
-            class_names=list(class_names),
-            size=tuple(size),
-            camera_height=camera_height,
-            camera_pitch=camera_pitch,
-            label_resolution=label_resolution,
-            depth_source=depth_source,
-            pv_root=Path(pv_root) if pv_root else None,
-            pv_source=pv_source,
-            pv_format=pv_format,
-            pv_to_bev=dict(pv_to_bev or {}),
-        )
-
-    def prepare_data(self) -> None:
-        self.kitti = Kitti360Index(self.root, self.labels_root)
-
-    def has_split(self, split: str) -> bool:
-        return split != "test"
-
-    def labelled(self, train_set: Kitti360Sequences) -> list[tuple[str, int]]:
-        if self.fraction_rule != "skyeye":
-            return super().labelled(train_set)
-        wanted = labelled_ids(self.labels_root, self.fraction)
-        return [r for r in train_set.index if train_set.sample_id(r) in wanted]
-
-    def make_split(self, split: str, targets: TargetConfig, train: bool) -> Kitti360Sequences:
-        if not hasattr(self, "kitti"):
-            self.prepare_data()
-        label_free = train and self.label_free
-        depth = self.root / "bevlab" / "depth" / self.reader["depth_source"]
-        return Kitti360Sequences(
-            self.kitti,
-            split,
-            targets=targets,
-            load_bev=not label_free,
-            with_targets=label_free or (not train and depth.is_dir()),
-            seed=self.seed,
-            on_error=self.on_error,
-            target_images=self.target_images,
-            **self.reader,
-        )
-
-
-class VSSimDataModule(BEVDataModule):
-    """VS-Sim (CARLA) in bevlab's layout (``bevlab.data.vssim``), the viewpoint(s) of
-    ``rigs`` (bevlab's rig presets, ``dataset.world.rig``: a name or a list), or of
-    ``viewpoint`` alone; the val split is the layout's val, or its test split when there
-    is none."""
-
-    viewpoints = True
-
-    def __init__(
-        self,
-        root: str,
-        rigs: str | list[str],
-        class_names: list[str],
-        tags: str = "new",
-        rig_sampler: dict | None = None,
-        viewpoint: str | None = None,
-        **kwargs,
-    ):
-        super().__init__(viewpoint=viewpoint, **kwargs)
-        if viewpoint is None and rig_sampler:
-            raise ValueError(
-                "dataset.world.rig_sampler: random rigs exist only in the synthetic world; "
-                "recorded VS-Sim has its 8 viewpoints (use dataset=synthetic_vssim)"
-            )
-        rigs = [viewpoint] if viewpoint is not None else rigs
-        rigs = [rigs] if isinstance(rigs, str) else list(rigs)
-        self.root, self.tags = Path(root), tags
-        self.folders = [viewpoint_name(r) for r in rigs]
-        self.class_names = list(class_names)
-
-    def make_split(self, split: str, targets: TargetConfig, train: bool) -> VSSimSequences:
-        label_free = train and self.label_free
-        return VSSimSequences(
-            self.root,
-            split,
-            self.folders,
-            self.class_names,
-            self.grid,
-            targets,
-            load_bev=not label_free,
-            with_targets=label_free or not train,
-            tags=self.tags,
-            seed=self.seed,
-            on_error=self.on_error,
-            target_images=self.target_images,
-        )
 
 
 def build_datamodule(

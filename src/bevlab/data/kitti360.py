@@ -1,5 +1,6 @@
 """KITTI-360 read in its native layout, with SkyEye's KITTI-360-BEV labels, S4C's PV
-pseudolabels and precomputed depth for RendBEV.
+pseudolabels and precomputed depth for RendBEV (``Kitti360Sequences``; its files:
+``bevlab.data.kitti360_index``), and its datamodule (``Kitti360DataModule``).
 
 Layout (docs/formats.md, "KITTI-360"), ``<seq>`` = ``2013_05_28_drive_{nnnn}_sync``:
 
@@ -41,15 +42,16 @@ import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import msgpack
 import numpy as np
 import torch
 from PIL import Image
 
+from bevlab.data.datamodule import BEVDataModule
 from bevlab.data.depth_store import DepthStore
+from bevlab.data.frames import ReferenceFrames, TargetConfig, target_frames
+from bevlab.data.kitti360_index import Kitti360Index, frame_id, image_path, labelled_ids
 from bevlab.data.pv_labels import IGNORE, multiclass_lut, read_class_map
 from bevlab.data.required import missing_files, require_all
-from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
 from bevlab.formats.encodings import read_png, read_rgb
 from bevlab.geometry import BEVGrid, CameraMount, scale_intrinsics
 from bevlab.world.schemes import CITYSCAPES_TRAIN_IDS, SKYEYE_CLASSES
@@ -71,115 +73,6 @@ FPS = 10.0
 SKYEYE_RESOLUTION = 25.0 / 336.0  # m per mask pixel (SkyEye's bev_params: cam_z 25, f 336)
 SKYEYE_PITCH = 5.6416  # degrees cam0 looks down from the ground plane (SkyEye's fv_extrinsics)
 PV_FORMATS = ("s4c", "generic")
-
-
-def frame_id(seq: str, frame: int) -> str:
-    """SkyEye's sample id, e.g. ``2013_05_28_drive_0000_sync;0000000123``."""
-    return f"{seq};{frame:010d}"
-
-
-def image_path(root: Path, seq: str, frame: int) -> Path:
-    """The rectified cam0 image of a frame."""
-    return Path(root) / "data_2d_raw" / seq / "image_00" / "data_rect" / f"{frame:010d}.png"
-
-
-def read_perspective(path: Path) -> tuple[torch.Tensor, tuple[int, int]]:
-    """K (3, 3) of the rectified cam0 (``P_rect_00``) and its image size (W, H) (``S_rect_00``)."""
-    try:
-        lines = dict(line.split(":", 1) for line in path.read_text().splitlines() if ":" in line)
-        P = torch.tensor([float(v) for v in lines["P_rect_00"].split()]).view(3, 4)
-        W, H = (round(float(v)) for v in lines["S_rect_00"].split())
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: file is missing") from None
-    except (KeyError, ValueError, RuntimeError) as e:
-        raise ValueError(
-            f"{path}: expected lines 'P_rect_00: <12 floats>' and 'S_rect_00: <W> <H>' ({e})"
-        ) from None
-    return P[:, :3].clone(), (W, H)
-
-
-def read_cam0_to_world(path: Path) -> dict[int, torch.Tensor]:
-    """frame -> T_world_cam (4, 4) float64 of ``cam0_to_world.txt`` (frame + 16 floats a line)."""
-    poses = {}
-    try:
-        for n, line in enumerate(path.read_text().splitlines(), 1):
-            if line.strip():
-                v = [float(x) for x in line.split()]
-                if len(v) != 17:
-                    raise ValueError(f"line {n}: {len(v)} numbers, expected frame + 16")
-                poses[int(v[0])] = torch.tensor(v[1:], dtype=torch.float64).view(4, 4)
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: file is missing") from None
-    except ValueError as e:
-        raise ValueError(f"{path}: expected '<frame> <16 floats>' lines ({e})") from None
-    return poses
-
-
-def missing_dataset(root: Path, labels_root: Path) -> list[str]:
-    """The first missing paths of a KITTI-360 root and its KITTI-360-BEV labels."""
-    need = [
-        root / "calibration" / "perspective.txt",
-        root / "data_2d_raw",
-        root / "data_poses",
-        labels_root / "metadata_ortho.bin",
-        labels_root / "split" / "train.txt",
-        labels_root / "split" / "val.txt",
-    ]
-    return [str(p) for p in need if not p.exists()]
-
-
-class Kitti360Index:
-    """Calibration, poses and SkyEye's label metadata of a KITTI-360 root."""
-
-    def __init__(self, root: str | Path, labels_root: str | Path):
-        self.root, self.labels_root = Path(root), Path(labels_root)
-        missing = missing_dataset(self.root, self.labels_root)
-        if missing:
-            raise FileNotFoundError(
-                f"KITTI-360 not found at {self.root} (labels at {self.labels_root}): missing "
-                f"{missing[:4]}; download data_2d_raw (image_00), data_poses and calibration "
-                f"from cvlibs.net/datasets/kitti-360 and SkyEye's KITTI-360-BEV, set "
-                f"dataset.root (and dataset.labels_root), or use dataset=synthetic_kitti360"
-            )
-        self.K, self.size = read_perspective(self.root / "calibration" / "perspective.txt")
-        meta_path = self.labels_root / "metadata_ortho.bin"
-        try:
-            meta = msgpack.unpackb(meta_path.read_bytes(), raw=False, strict_map_key=False)
-            self.cat = {d["id"]: list(d["cat"]) for d in meta["images"]}
-        except (ValueError, KeyError, TypeError, msgpack.UnpackException) as e:
-            raise ValueError(
-                f"{meta_path}: expected SkyEye's msgpack metadata with 'images': "
-                f"[{{'id', 'cat', ...}}] ({type(e).__name__}: {e})"
-            ) from None
-        self._poses: dict[str, dict[int, torch.Tensor]] = {}
-
-    def poses(self, seq: str) -> dict[int, torch.Tensor]:
-        """frame -> T_world_cam of drive ``seq`` (read once)."""
-        if seq not in self._poses:
-            self._poses[seq] = read_cam0_to_world(
-                self.root / "data_poses" / seq / "cam0_to_world.txt"
-            )
-        return self._poses[seq]
-
-    def split(self, name: str) -> list[str]:
-        """Sample ids of SkyEye's ``split/<name>.txt``."""
-        path = self.labels_root / "split" / f"{name}.txt"
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: missing (SkyEye's KITTI-360-BEV split files)")
-        return [line.strip() for line in path.read_text().splitlines() if line.strip()]
-
-
-def labelled_ids(labels_root: Path, fraction: float) -> set[str]:
-    """SkyEye's labelled training samples for a label fraction (0.01 -> ``train_1.txt``)."""
-    pct = fraction * 100
-    name = f"{round(pct)}" if pct >= 1 else f"{pct:g}"
-    path = Path(labels_root) / "split" / "percentages" / f"train_{name}.txt"
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"{path}: missing; ablation.label_fraction={fraction} reads SkyEye's split file "
-            f"for {name} % (SkyEye ships 0.1, 1, 10, 50, 100)"
-        )
-    return {line.strip() for line in path.read_text().splitlines() if line.strip()}
 
 
 @dataclass
@@ -427,3 +320,71 @@ class Kitti360Sequences(ReferenceFrames):
             ids = self.bev_labels(frame_id(seq, f))
             out.update(bev_target=ids, bev_valid=ids != IGNORE)
         return out
+
+
+class Kitti360DataModule(BEVDataModule):
+    """KITTI-360 with SkyEye's KITTI-360-BEV labels (``bevlab.data.kitti360``): SkyEye's
+    train/val splits; the labelled fraction is SkyEye's percentage file (``fraction_rule:
+    skyeye``) or bevlab's rules over the train split; the test split is val."""
+
+    def __init__(
+        self,
+        root: str,
+        labels_root: str | None,
+        class_names: list[str],
+        size: tuple[int, int] = (1408, 384),
+        camera_height: float = 1.55,
+        camera_pitch: float = SKYEYE_PITCH,
+        label_resolution: float = 25.0 / 336.0,
+        depth_source: str = "metric3d_giant2",
+        pv_root: str | None = None,
+        pv_source: str = "s4c",
+        pv_format: str = "s4c",
+        pv_to_bev: dict | None = None,
+        **kwargs,
+    ):
+        super().__init__(**kwargs)
+        self.root = Path(root)
+        self.labels_root = Path(labels_root) if labels_root else self.root / "KITTI-360-BEV"
+        self.reader = dict(
+            grid=self.grid,
+            class_names=list(class_names),
+            size=tuple(size),
+            camera_height=camera_height,
+            camera_pitch=camera_pitch,
+            label_resolution=label_resolution,
+            depth_source=depth_source,
+            pv_root=Path(pv_root) if pv_root else None,
+            pv_source=pv_source,
+            pv_format=pv_format,
+            pv_to_bev=dict(pv_to_bev or {}),
+        )
+
+    def prepare_data(self) -> None:
+        self.kitti = Kitti360Index(self.root, self.labels_root)
+
+    def has_split(self, split: str) -> bool:
+        return split != "test"
+
+    def labelled(self, train_set: Kitti360Sequences) -> list[tuple[str, int]]:
+        if self.fraction_rule != "skyeye":
+            return super().labelled(train_set)
+        wanted = labelled_ids(self.labels_root, self.fraction)
+        return [r for r in train_set.index if train_set.sample_id(r) in wanted]
+
+    def make_split(self, split: str, targets: TargetConfig, train: bool) -> Kitti360Sequences:
+        if not hasattr(self, "kitti"):
+            self.prepare_data()
+        label_free = train and self.label_free
+        depth = self.root / "bevlab" / "depth" / self.reader["depth_source"]
+        return Kitti360Sequences(
+            self.kitti,
+            split,
+            targets=targets,
+            load_bev=not label_free,
+            with_targets=label_free or (not train and depth.is_dir()),
+            seed=self.seed,
+            on_error=self.on_error,
+            target_images=self.target_images,
+            **self.reader,
+        )

@@ -1,5 +1,6 @@
 """nuScenes read in its native layout (v1.0-trainval / v1.0-mini): CAM_FRONT sequences,
-poses, PON's BEV labels, and precomputed depth and PV labels for RendBEV.
+poses, PON's BEV labels, and precomputed depth and PV labels for RendBEV
+(``NuScenesSequences``), and its datamodule (``NuScenesDataModule``).
 
 Layout (docs/formats.md, "nuScenes"): ``<root>/<version>/*.json`` (the devkit's tables; this
 module reads scene, sample, sample_data, calibrated_sensor, ego_pose and sensor directly,
@@ -38,10 +39,11 @@ import numpy as np
 import torch
 from PIL import Image
 
+from bevlab.data.datamodule import BEVDataModule
 from bevlab.data.depth_store import DepthStore
+from bevlab.data.frames import ReferenceFrames, TargetConfig, target_frames
 from bevlab.data.pv_labels import multilabel_lut, read_class_map
 from bevlab.data.required import missing_files, require_all
-from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
 from bevlab.formats.encodings import decode_multilabel, read_png, read_rgb
 from bevlab.geometry import BEVGrid, from_quaternion, scale_intrinsics
 
@@ -326,3 +328,67 @@ class NuScenesSequences(ReferenceFrames):
             labels, valid = decode_multilabel(read_png(path), len(PON_CLASSES), path)
             out.update(bev_target=labels, bev_valid=valid)
         return out
+
+
+class NuScenesDataModule(BEVDataModule):
+    """nuScenes in its native layout (``bevlab.data.nuscenes``): PON's train/val scenes,
+    Semi-BEVseg's label fractions (the first int(p * 40) keyframes of each scene); the
+    test split is PON's val."""
+
+    frames_per_sequence = SEMI_BEVSEG_KEYFRAMES
+
+    def __init__(
+        self,
+        root: str,
+        version: str = "v1.0-trainval",
+        labels_root: str | None = None,
+        size: tuple[int, int] = (896, 448),
+        depth_source: str = "metric3d_giant2",
+        pv_source: str = "pseudo",
+        target_frames: str = "keyframes",
+        **kwargs,
+    ):
+        super().__init__(**kwargs)
+        grid = self.grid
+        if grid is not None and (grid.x, grid.y, grid.resolution) != (
+            PON_GRID.x,
+            PON_GRID.y,
+            PON_GRID.resolution,
+        ):
+            raise ValueError(
+                f"dataset.grid: PON's labels are x {list(PON_GRID.x)}, y {list(PON_GRID.y)} at "
+                f"{PON_GRID.resolution} m (cell centres on PON's cell points, "
+                f"bevlab.data.pon_labels); got x {list(grid.x)}, y {list(grid.y)} at "
+                f"{grid.resolution} m"
+            )
+        self.target_frames = target_frames
+        self.root, self.version = Path(root), version
+        self.labels_root = Path(labels_root) if labels_root else self.root / "bevlab" / "pon_labels"
+        self.size, self.depth_source, self.pv_source = tuple(size), depth_source, pv_source
+
+    def prepare_data(self) -> None:
+        self.nusc = NuScenesIndex(self.root, self.version)
+
+    def has_split(self, split: str) -> bool:
+        return split != "test"
+
+    def make_split(self, split: str, targets: TargetConfig, train: bool) -> NuScenesSequences:
+        if not hasattr(self, "nusc"):
+            self.prepare_data()
+        label_free = train and self.label_free
+        rendering_inputs = (self.root / "bevlab" / "depth" / self.depth_source).is_dir()
+        return NuScenesSequences(
+            self.nusc,
+            split,
+            self.labels_root,
+            size=self.size,
+            targets=targets,
+            load_bev=not label_free,
+            with_targets=label_free or (not train and rendering_inputs),
+            depth_source=self.depth_source,
+            pv_source=self.pv_source,
+            seed=self.seed,
+            on_error=self.on_error,
+            target_images=self.target_images,
+            target_frames=self.target_frames,
+        )

@@ -44,7 +44,7 @@ from pathlib import Path
 from rich.progress import Progress
 
 from bevlab.data.depth_store import FORMATS, DepthStore
-from bevlab.data.kitti360 import image_path, read_cam0_to_world, read_perspective
+from bevlab.data.kitti360_index import image_path, read_cam0_to_world, read_perspective
 from bevlab.data.lidar import frame_depth, lidar_frames
 from bevlab.data.nuscenes import PON_CLASSES, NuScenesIndex, missing_dataset, not_found
 from bevlab.data.prepare_depth import load_metric3d, predict_depth

@@ -1,4 +1,5 @@
-"""VS-Sim (CARLA) in bevlab's VS-Sim layout. No public layout of VS-Sim exists; this one
+"""VS-Sim (CARLA) in bevlab's VS-Sim layout (``VSSimSequences``) and its datamodule
+(``VSSimDataModule``). No public layout of VS-Sim exists; this one
 is ours (the synthetic world writes it: ``python -m bevlab.world.export_vssim``):
 
     <root>/viewpoints.json    {"<viewpoint>": {"x", "y", "z", "pitch", "yaw", "roll",
@@ -42,7 +43,8 @@ from pathlib import Path
 
 import torch
 
-from bevlab.data.synthetic import ReferenceFrames, TargetConfig, target_frames
+from bevlab.data.datamodule import BEVDataModule
+from bevlab.data.frames import ReferenceFrames, TargetConfig, target_frames
 from bevlab.formats import carla
 from bevlab.formats.encodings import read_png
 from bevlab.geometry import BEVGrid
@@ -228,3 +230,51 @@ class VSSimSequences(ReferenceFrames):
             ids = lut[raw[rows][:, cols]]
             out.update(bev_target=ids, bev_valid=ids != IGNORE)
         return out
+
+
+class VSSimDataModule(BEVDataModule):
+    """VS-Sim (CARLA) in bevlab's layout (``bevlab.data.vssim``), the viewpoint(s) of
+    ``rigs`` (bevlab's rig presets, ``dataset.world.rig``: a name or a list), or of
+    ``viewpoint`` alone; the val split is the layout's val, or its test split when there
+    is none."""
+
+    viewpoints = True
+
+    def __init__(
+        self,
+        root: str,
+        rigs: str | list[str],
+        class_names: list[str],
+        tags: str = "new",
+        rig_sampler: dict | None = None,
+        viewpoint: str | None = None,
+        **kwargs,
+    ):
+        super().__init__(viewpoint=viewpoint, **kwargs)
+        if viewpoint is None and rig_sampler:
+            raise ValueError(
+                "dataset.world.rig_sampler: random rigs exist only in the synthetic world; "
+                "recorded VS-Sim has its 8 viewpoints (use dataset=synthetic_vssim)"
+            )
+        rigs = [viewpoint] if viewpoint is not None else rigs
+        rigs = [rigs] if isinstance(rigs, str) else list(rigs)
+        self.root, self.tags = Path(root), tags
+        self.folders = [viewpoint_name(r) for r in rigs]
+        self.class_names = list(class_names)
+
+    def make_split(self, split: str, targets: TargetConfig, train: bool) -> VSSimSequences:
+        label_free = train and self.label_free
+        return VSSimSequences(
+            self.root,
+            split,
+            self.folders,
+            self.class_names,
+            self.grid,
+            targets,
+            load_bev=not label_free,
+            with_targets=label_free or not train,
+            tags=self.tags,
+            seed=self.seed,
+            on_error=self.on_error,
+            target_images=self.target_images,
+        )

@@ -9,7 +9,8 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from bevlab.data.datamodule import MODES
-from bevlab.data.synthetic import TargetConfig, check_label_fraction
+from bevlab.data.frames import TargetConfig
+from bevlab.data.splits import check_label_fraction
 from bevlab.jobs.job import Job, build_job
 
 # what the class weights are counted on (loss.count_on; bevlab.jobs.fit.training_targets)

@@ -1,5 +1,5 @@
 # KITTI-360's LightningDataModule (see synthetic.yaml for the arguments every one gets).
-_target_: bevlab.data.datamodule.Kitti360DataModule
+_target_: bevlab.data.kitti360.Kitti360DataModule
 root: ${dataset.root}
 labels_root: ${dataset.labels_root}
 class_names: ${dataset.class_names}

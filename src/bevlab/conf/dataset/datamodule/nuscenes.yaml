@@ -1,5 +1,5 @@
 # nuScenes' LightningDataModule (see synthetic.yaml for the arguments every one gets).
-_target_: bevlab.data.datamodule.NuScenesDataModule
+_target_: bevlab.data.nuscenes.NuScenesDataModule
 root: ${dataset.root}
 version: ${dataset.version}
 labels_root: ${dataset.labels_root}

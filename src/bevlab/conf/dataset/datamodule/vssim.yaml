@@ -1,5 +1,5 @@
 # VS-Sim's LightningDataModule (see synthetic.yaml for the arguments every one gets).
-_target_: bevlab.data.datamodule.VSSimDataModule
+_target_: bevlab.data.vssim.VSSimDataModule
 root: ${dataset.root}
 rigs: ${dataset.world.rig}
 class_names: ${dataset.class_names}
