@@ -1,6 +1,8 @@
-"""Helpers shared by tests that run bevlab in subprocesses."""
+"""Helpers shared by the tests: smoke configs and the session's smoke cache, running
+bevlab in subprocesses and through its entry points."""
 
 import signal
+from pathlib import Path
 
 
 def default_sigint() -> None:
@@ -8,6 +10,15 @@ def default_sigint() -> None:
     starts its jobs with SIGINT ignored, and Python then installs no KeyboardInterrupt
     handler."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+SMOKE_CACHE: Path | None = None  # set by tests/conftest.py for the session
+
+
+def smoke_cache() -> str:
+    """The session's shared smoke-world cache (``tests/conftest.py``)."""
+    assert SMOKE_CACHE is not None, "tests/conftest.py sets the smoke cache per session"
+    return str(SMOKE_CACHE)
 
 
 def smoke_config(tmp, overrides=(), cache=None):

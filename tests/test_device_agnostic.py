@@ -10,7 +10,7 @@ import torch
 
 from bevlab.jobs import build_job
 from bevlab.metrics import MaskedIoU
-from tests.helpers import smoke_config
+from tests.helpers import smoke_cache, smoke_config
 
 
 def _on(batch: dict, device: str) -> dict:
@@ -23,7 +23,7 @@ def _on(batch: dict, device: str) -> dict:
     ids=["simple_bev-multilabel", "simple_bev-multiclass", "skyeye", "lss"],
 )
 def test_supervised_step_and_metric_keep_to_the_batchs_device(tmp_path, overrides):
-    cfg = smoke_config(tmp_path, overrides, cache="data/cache")
+    cfg = smoke_config(tmp_path, overrides, cache=smoke_cache())
     job = build_job(cfg, "supervised")
     dm = job.datamodule
     dm.prepare_data()

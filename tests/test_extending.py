@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from bevlab.jobs import build_job, check_job, train
-from tests.helpers import smoke_config
+from tests.helpers import smoke_cache, smoke_config
 
 ROOT = Path(__file__).resolve().parents[1]
 FILE = re.compile(r'```(python|yaml) title="([^"]+)"\n(.*?)```', re.S)
@@ -24,7 +24,8 @@ def test_the_worked_examples_train_together(tmp_path, monkeypatch):
         path = tmp_path / ("modules" if kind == "python" else "conf") / name
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
-    dm = build_job(smoke_config(tmp_path), network=False).datamodule  # the user's data on disk
+    world = smoke_config(tmp_path, cache=smoke_cache())
+    dm = build_job(world, network=False).datamodule  # the user's data on disk
     dm.prepare_data()
     monkeypatch.syspath_prepend(str(tmp_path / "modules"))
     monkeypatch.setenv("FOLDER_WORLD", str(dm.root))

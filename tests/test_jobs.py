@@ -10,7 +10,7 @@ import torch
 
 from bevlab.jobs import build_job, check_job
 from bevlab.jobs.fit import StepTimer
-from tests.helpers import smoke_config
+from tests.helpers import smoke_cache, smoke_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -189,7 +189,7 @@ def test_class_weights_can_be_counted_on_the_rendered_pixels(tmp_path):
     from bevlab.jobs import estimate_class_weights
     from bevlab.jobs.fit import training_targets
 
-    job = build_job(smoke_config(tmp_path), network=False)  # the weights need no network
+    job = build_job(smoke_config(tmp_path, cache=smoke_cache()), network=False)  # no network
     dm = job.datamodule
     dm.prepare_data()
     dm.setup("fit")

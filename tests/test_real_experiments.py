@@ -14,7 +14,7 @@ from bevlab.jobs import train
 from bevlab.world.export_vssim import export
 from tests.fixtures.kitti360 import write_kitti360
 from tests.fixtures.nuscenes import write_nuscenes
-from tests.helpers import smoke_config
+from tests.helpers import smoke_cache, smoke_config
 
 CONF = str(Path(__file__).resolve().parents[1] / "src" / "bevlab" / "conf")
 R = 25 / 336  # SkyEye's mask cells; the fixture runs on 8 x coarser cells
@@ -42,9 +42,9 @@ def roots(tmp_path_factory):
     for root in (nusc, kitti):  # the depth ablation's Small model reads its own folder
         depth = root / "bevlab" / "depth"
         shutil.copytree(depth / "metric3d_giant2", depth / "metric3d_small")
-    cfg = smoke_config(tmp, ["dataset=synthetic_vssim"], cache="data/cache")
+    cfg = smoke_config(tmp, ["dataset=synthetic_vssim"], cache=smoke_cache())
     world = OmegaConf.to_container(cfg.dataset.world, resolve=True)
-    export(world, "data/cache", tmp / "vssim", VSSIM_VIEWS, workers=1)
+    export(world, smoke_cache(), tmp / "vssim", VSSIM_VIEWS, workers=1)
     return {
         "nuscenes": [
             f"dataset.root={nusc}",

@@ -12,7 +12,7 @@ from bevlab import runs
 from bevlab.jobs import shared_stage_dir, stage_config
 from bevlab.report import matrix, tables
 from bevlab.sweep.trial import compose_train
-from tests.helpers import run_entry, smoke_config
+from tests.helpers import run_entry, smoke_cache, smoke_config
 
 
 def _common(tmp_path) -> list[str]:
@@ -20,7 +20,7 @@ def _common(tmp_path) -> list[str]:
         "dataset=synthetic_nuscenes",
         "profile=smoke",
         f"paths.output_dir={tmp_path}/out",
-        "paths.cache_dir=data/cache",
+        f"paths.cache_dir={smoke_cache()}",
     ]
 
 

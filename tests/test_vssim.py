@@ -18,7 +18,7 @@ from bevlab.geometry.rig import t_bev_cam_from_mount
 from bevlab.world.export_vssim import export
 from bevlab.world.generate import cache_root
 from bevlab.world.spec import DatasetSpec
-from tests.helpers import smoke_config
+from tests.helpers import smoke_cache, smoke_config
 
 F = np.diag([1.0, -1.0, 1.0])
 
@@ -89,9 +89,9 @@ VIEWS = ["vssim_default", "vssim_top_left", "vssim_pitch_p10"]
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("vssim")
-    cfg = smoke_config(tmp, ["dataset=synthetic_vssim"], cache="data/cache")
+    cfg = smoke_config(tmp, ["dataset=synthetic_vssim"], cache=smoke_cache())
     world = OmegaConf.to_container(cfg.dataset.world, resolve=True)
-    export(world, "data/cache", tmp / "vssim", VIEWS, workers=1)
+    export(world, smoke_cache(), tmp / "vssim", VIEWS, workers=1)
     return tmp, world, cfg
 
 
@@ -105,7 +105,7 @@ def test_export_is_read_back_as_the_world(exported):
         "default", "top_left", "pitch_p10"}  # fmt: skip
     for rig in VIEWS:
         ours = SyntheticSequences(
-            cache_root("data/cache", DatasetSpec.from_dict({**world, "rig": rig})), "val", targets
+            cache_root(smoke_cache(), DatasetSpec.from_dict({**world, "rig": rig})), "val", targets
         )
         theirs = VSSimSequences(tmp / "vssim", "val", [rig.removeprefix("vssim_")], names, grid,
                                 targets)  # fmt: skip
@@ -151,7 +151,7 @@ def test_vssim_recipe_trains_on_the_exported_layout(exported):
     run.mkdir()
     cfg = smoke_config(tmp, ["+experiment=vssim_default", f"dataset.root={tmp}/vssim",
                              "eval.viewpoints=[vssim_default,vssim_pitch_p10]"],
-                       cache="data/cache")  # fmt: skip
+                       cache=smoke_cache())  # fmt: skip
     assert cfg.dataset.kind == "vssim"
     m = train(cfg, run)
     assert m["step"] == 4 and "viewpoint/vssim_pitch_p10/mIoU" in m

@@ -24,6 +24,7 @@ from bevlab.lit.supervision import RenderingSupervision
 from bevlab.losses import BalancedBCE
 from bevlab.losses.weighted import LossTerms
 from bevlab.render import DepthRenderer
+from tests.helpers import smoke_cache
 
 # an 8 x 8 grid of 1 m cells, 0-8 m ahead, 4 m either side
 GRID = BEVGrid(x=(0.0, 8.0), y=(4.0, -4.0), resolution=1.0)
@@ -191,7 +192,7 @@ def test_loss_optimum_recovers_the_box_from_exact_labels():
 def test_audit_runs_on_each_synthetic_scheme(dataset, tmp_path, capsys):
     overrides = [
         f"dataset={dataset}", "profile=smoke", f"paths.root_dir={tmp_path}",
-        "paths.cache_dir=data/cache", "audit.samples=3", "audit.optimum_samples=2",
+        f"paths.cache_dir={smoke_cache()}", "audit.samples=3", "audit.optimum_samples=2",
         "audit.optimum_steps=2", "audit.progress=false", "audit.name=case",
     ]  # fmt: skip
     assert audit_main(overrides) == 0

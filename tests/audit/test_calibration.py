@@ -5,11 +5,12 @@ import json
 import pytest
 
 from bevlab.audit import calibration
+from tests.helpers import smoke_cache
 
 
 def test_calibration_writes_the_table_and_exits_by_its_targets(tmp_path, capsys):
     args = [
-        "profile=smoke", f"paths.root_dir={tmp_path}", "paths.cache_dir=data/cache",
+        "profile=smoke", f"paths.root_dir={tmp_path}", f"paths.cache_dir={smoke_cache()}",
         "calibration.name=case",
     ]  # fmt: skip
     code = calibration.main(args)
@@ -56,7 +57,7 @@ def test_sensitivity_runs_each_variant_once_and_resumes(tmp_path, capsys):
     from bevlab.audit import sensitivity
 
     args = [
-        "profile=smoke", f"paths.root_dir={tmp_path}", "paths.cache_dir=data/cache",
+        "profile=smoke", f"paths.root_dir={tmp_path}", f"paths.cache_dir={smoke_cache()}",
         "calibration.name=case", "audit.samples=4", "audit.optimum_samples=2",
         "audit.optimum_steps=2", "audit.progress=false", "~calibration.variants.nuscenes",
         "+calibration.variants.nuscenes={scale2: ['++dataset.world.pseudolabels.confusion_scale=2']}",
@@ -85,7 +86,7 @@ def test_geometry_pairs_the_two_sizes_on_the_same_sequences(tmp_path, capsys):
     from bevlab.audit import geometry
 
     args = [
-        "profile=smoke", f"paths.root_dir={tmp_path}", "paths.cache_dir=data/cache",
+        "profile=smoke", f"paths.root_dir={tmp_path}", f"paths.cache_dir={smoke_cache()}",
         "calibration.name=case", "calibration.geometry.towns=2",
         "calibration.geometry.thesis_size.nuscenes=['dataset.world.width=96','dataset.world.height=48']",
     ]  # fmt: skip

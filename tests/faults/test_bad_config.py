@@ -1,17 +1,13 @@
 """Impossible config values fail before any work, naming the key and what was expected;
 a non-finite loss stops with step, term and batch ids, or is skipped and counted."""
 
-from pathlib import Path
-
 import lightning as L
 import pytest
 import torch
 
 from bevlab.cli import user_errors_in_one_line
 from bevlab.jobs import evaluate_job, train
-from tests.helpers import run_entry, smoke_config
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers import run_entry, smoke_cache, smoke_config
 
 
 def _cfg(tmp, *overrides):
@@ -20,7 +16,7 @@ def _cfg(tmp, *overrides):
 
 def _shared(tmp, *overrides):
     """On the shared smoke world, for tests past the config check (they read, never change it)."""
-    return smoke_config(tmp, overrides, cache=str(ROOT / "data" / "cache"))
+    return smoke_config(tmp, overrides, cache=smoke_cache())
 
 
 @pytest.mark.parametrize(

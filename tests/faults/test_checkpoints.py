@@ -6,7 +6,6 @@ included) reproduces the uninterrupted run, and a checkpoint is only ever loaded
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import lightning as L
 import pytest
@@ -15,14 +14,12 @@ import torch
 from bevlab import runs
 from bevlab.jobs import train
 from bevlab.lit.checkpointing import AtomicCheckpointIO
-from tests.helpers import smoke_config
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers import smoke_cache, smoke_config
 
 
 def _cfg(tmp_path, overrides=()):
     """The smoke job writing under ``tmp_path``, on the shared smoke world (not modified here)."""
-    return smoke_config(tmp_path, overrides, cache=str(ROOT / "data" / "cache"))
+    return smoke_config(tmp_path, overrides, cache=smoke_cache())
 
 
 def _step(path):

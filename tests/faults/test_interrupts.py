@@ -101,11 +101,13 @@ def test_sigterm_saves_a_checkpoint_and_the_rerun_resumes(tmp_path, caplog):
     notes the signal, training stops at that step's end with last.ckpt saved, and the same
     job resumes from it to its last step."""
     from bevlab.jobs import train
-    from tests.helpers import smoke_config
+    from tests.helpers import smoke_cache, smoke_config
 
     run = tmp_path / "run"
     run.mkdir()
-    cfg = smoke_config(tmp_path, ["trainer.max_steps=8", "trainer.ckpt_every=100"])
+    cfg = smoke_config(
+        tmp_path, ["trainer.max_steps=8", "trainer.ckpt_every=100"], cache=smoke_cache()
+    )
     with pytest.raises(SystemExit) as stop:
         train(cfg, run, callbacks=[SigtermAt(3)])
     assert stop.value.code == 143 and "rerun the same command to resume" in caplog.text

@@ -13,9 +13,7 @@ import pytest
 
 from bevlab.formats.files import DiskFullError, atomic_write_bytes
 from bevlab.jobs import train
-from tests.helpers import run_entry, smoke_config
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers import run_entry, smoke_cache, smoke_config
 
 
 @contextlib.contextmanager
@@ -39,7 +37,7 @@ def test_a_full_disk_at_a_checkpoint_leaves_nothing_and_says_so_in_one_line(
     # the smoke model's checkpoint is about 37 MB: it cannot fit in 20 MB
     with small_disk(tmp_path / "out", "20m") as out:
         args = ["profile=smoke", "trainer.max_steps=2", f"paths.output_dir={out}",
-                f"paths.cache_dir={ROOT}/data/cache"]  # fmt: skip
+                f"paths.cache_dir={smoke_cache()}"]  # fmt: skip
         code, err = run_entry("train", args, monkeypatch, capsys)
         assert code == 2, err[-3000:]
         (run,) = out.glob("runs/*")
@@ -51,7 +49,7 @@ def test_a_full_disk_at_a_checkpoint_leaves_nothing_and_says_so_in_one_line(
             used = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
             assert used < 1_000_000, f"{attempt}: {used} bytes left on the small disk"
             if attempt == "first":
-                cfg = smoke_config(tmp_path, ["trainer.max_steps=2"], cache=f"{ROOT}/data/cache")
+                cfg = smoke_config(tmp_path, ["trainer.max_steps=2"], cache=smoke_cache())
                 with pytest.raises(DiskFullError, match="no space left on the device for last"):
                     train(cfg, run)
 
@@ -68,7 +66,7 @@ def test_results_get_the_umask_mode_not_0600(tmp_path):
     old = os.umask(0o022)
     try:
         run = tmp_path / "r"
-        train(smoke_config(tmp_path, ["trainer.max_steps=2"], cache=f"{ROOT}/data/cache"), run)
+        train(smoke_config(tmp_path, ["trainer.max_steps=2"], cache=smoke_cache()), run)
         for name in ("metrics.json", "class_weights.json", "checkpoints/last.ckpt"):
             mode = stat.S_IMODE((run / name).stat().st_mode)
             assert mode == 0o644, f"{name}: {oct(mode)}"

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from bevlab.jobs import build_job, evaluate, train
-from tests.helpers import smoke_config
+from tests.helpers import smoke_cache, smoke_config
 
 pytestmark = [
     pytest.mark.gpu,
@@ -20,7 +20,7 @@ GPU = ["trainer.accelerator=gpu", "trainer.devices=1"]
 
 
 def _step(tmp_path, mode, overrides):
-    job = build_job(smoke_config(tmp_path, [*GPU, *overrides], cache="data/cache"), mode)
+    job = build_job(smoke_config(tmp_path, [*GPU, *overrides], cache=smoke_cache()), mode)
     dm = job.datamodule
     dm.prepare_data()
     dm.setup("fit")
@@ -52,7 +52,7 @@ def test_supervised_step_of_every_model_on_the_gpu(tmp_path, model):
 
 
 def test_evaluation_runs_the_model_on_the_gpu(tmp_path):
-    job = build_job(smoke_config(tmp_path, GPU, cache="data/cache"))
+    job = build_job(smoke_config(tmp_path, GPU, cache=smoke_cache()))
     job.datamodule.prepare_data()
     job.datamodule.setup("validate")
     devices = []

@@ -25,17 +25,12 @@ def _weights(run):
     return {k: v for k, v in sd.items() if k.startswith("model.")}
 
 
-@pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("curve_cache")
-
-
-def test_curve_points_minutes_and_final_without_changing_training(tmp_path, cache):
+def test_curve_points_minutes_and_final_without_changing_training(tmp_path, smoke_cache):
     runs = {}
     for every in (2, 0):
         run = tmp_path / f"every_{every}"
         run.mkdir()
-        cfg = smoke_config(run, [f"trainer.curve_every={every}"], cache=str(cache))
+        cfg = smoke_config(run, [f"trainer.curve_every={every}"], cache=str(smoke_cache))
         runs[every] = (run, train(cfg, run))
     (run, m), (bare, m0) = runs[2], runs[0]
     c = json.loads((run / "curve.json").read_text())
@@ -55,14 +50,16 @@ def test_curve_points_minutes_and_final_without_changing_training(tmp_path, cach
     assert m["val/mIoU"] == m0["val/mIoU"]
 
 
-def test_a_resumed_run_continues_its_curve(tmp_path, cache):
+def test_a_resumed_run_continues_its_curve(tmp_path, smoke_cache):
     run = tmp_path / "run"
     run.mkdir()
-    train(smoke_config(run, ["trainer.curve_every=2"], cache=str(cache)), run)
+    train(smoke_config(run, ["trainer.curve_every=2"], cache=str(smoke_cache)), run)
     first = json.loads((run / "curve.json").read_text())["points"]
     # the same run trained on to step 6 (by hand: the run store keys 6 steps apart):
     # resumes from the checkpoint at step 4
-    cfg6 = smoke_config(run, ["trainer.curve_every=2", "trainer.max_steps=6"], cache=str(cache))
+    cfg6 = smoke_config(
+        run, ["trainer.curve_every=2", "trainer.max_steps=6"], cache=str(smoke_cache)
+    )
     train_stage(check_job(cfg6), run)
     c = json.loads((run / "curve.json").read_text())
     assert [p["step"] for p in c["points"]] == [2, 4, 6]
@@ -70,12 +67,12 @@ def test_a_resumed_run_continues_its_curve(tmp_path, cache):
     assert c["points"][2]["minutes"] >= first[1]["minutes"]
 
 
-def test_a_finished_run_evaluated_again_keeps_its_curve_and_epoch(tmp_path, cache):
+def test_a_finished_run_evaluated_again_keeps_its_curve_and_epoch(tmp_path, smoke_cache):
     """A run rerun at its last step (its metrics.json lost, e.g. a torn write) trains
     nothing: its curve keeps the last step's point, and its epoch is the finished run's."""
     run = tmp_path / "run"
     run.mkdir()
-    cfg = smoke_config(run, ["trainer.curve_every=2"], cache=str(cache))
+    cfg = smoke_config(run, ["trainer.curve_every=2"], cache=str(smoke_cache))
     done = train(cfg, run)
     (run / "metrics.json").unlink()
     again = train(cfg, run)

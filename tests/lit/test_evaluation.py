@@ -8,12 +8,12 @@ import torch
 from bevlab.jobs import build_job, evaluate
 from bevlab.metrics import MaskedIoU, SequenceCounts, confusion_counts
 from bevlab.models.baselines import LabelFreeBaselines
-from tests.helpers import smoke_config
+from tests.helpers import smoke_cache, smoke_config
 
 
 def prepared(tmp, overrides=()):
     """A smoke RendBEV job, its validation split set up."""
-    job = build_job(smoke_config(tmp, overrides))
+    job = build_job(smoke_config(tmp, overrides, cache=smoke_cache()))
     job.datamodule.prepare_data()
     job.datamodule.setup("validate")
     return job

@@ -12,14 +12,14 @@ from omegaconf import OmegaConf
 from bevlab import runs
 from bevlab.config import register_resolvers
 from bevlab.jobs import build_job, check_job, train, train_stage
-from tests.helpers import smoke_config
+from tests.helpers import smoke_cache, smoke_config
 
 CONF = str(Path(__file__).resolve().parents[2] / "src" / "bevlab" / "conf")
 register_resolvers()
 
 
 def _cfg(tmp_path, overrides=()):
-    return smoke_config(tmp_path, overrides, cache=f"{tmp_path.parent}/cache")
+    return smoke_config(tmp_path, overrides, cache=smoke_cache())
 
 
 @pytest.fixture(scope="module")

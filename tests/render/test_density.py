@@ -19,7 +19,7 @@ def shared_smoke_batch(tmp_path_factory):
     """One training batch of the smoke KITTI-360-like world at 128x48 px in density mode
     (targets t-1, t, t+1 with the world's true depth)."""
     from bevlab.jobs import build_job
-    from tests.helpers import smoke_config
+    from tests.helpers import smoke_cache, smoke_config
 
     tmp = tmp_path_factory.mktemp("density")
     cfg = smoke_config(
@@ -32,6 +32,7 @@ def shared_smoke_batch(tmp_path_factory):
             "dataset.world.width=128",  # texture a field can match from frame to frame
             "dataset.world.height=48",
         ],
+        cache=smoke_cache(),
     )
     dm = build_job(cfg, "density").datamodule
     dm.prepare_data()

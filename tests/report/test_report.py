@@ -14,7 +14,7 @@ from bevlab.report import matrix, tables, trends, values
 from bevlab.report.__main__ import main
 from bevlab.report.stats import verdict
 from bevlab.report.tables import Run, Table
-from tests.helpers import smoke_config
+from tests.helpers import smoke_cache, smoke_config
 
 ALL = [*tables.TABLES, tables.COMPUTE]
 
@@ -273,7 +273,7 @@ def _smoke_args(tmp_path, *extra: str) -> list[str]:
         str(tmp_path / "reports"),
         f"paths.output_dir={tmp_path}/out",
         f"paths.data_dir={tmp_path}/data",
-        "paths.cache_dir=data/cache",
+        f"paths.cache_dir={smoke_cache()}",
     ]
 
 
@@ -336,7 +336,7 @@ def test_a_run_with_bad_metrics_is_trained_again_to_the_same_tables(tmp_path, ca
 
 def test_a_failed_run_is_reported_and_the_matrix_goes_on(tmp_path):
     sources = _sources(tmp_path)
-    extra = (f"paths.output_dir={tmp_path}/out", "paths.cache_dir=data/cache")
+    extra = (f"paths.output_dir={tmp_path}/out", f"paths.cache_dir={smoke_cache()}")
     jobs = matrix.plan([tables.by_id("3.8")], "smoke", sources, extra)
     bad = jobs[Run("seq_t")]
     bad.overrides.append("trainer.on_nonfinite=explode")  # check_job refuses it before training

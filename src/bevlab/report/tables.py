@@ -7,6 +7,7 @@ fine-tuning recipe, so that one pretraining serves every table that shows it),
 ``pretrain/baseline/IPM`` and ``pretrain/baseline/depth_unprojection`` (the label-free
 baselines, evaluated on the same split in that stage), ``viewpoint/<rig>`` (the model seen from another camera mounting). A row without a
 run exists only as published numbers (other methods; paths bevlab has not built).
+Over 400 lines because it is data: one block a table.
 """
 
 from __future__ import annotations

@@ -12,6 +12,11 @@ Solids: oriented boxes ``(cx, cy, z0, yaw, length, width, height)`` (z0 = base h
 yaw about +z from +x; length along the heading) and spheres ``(cx, cy, cz, r)`` (tree
 crowns), each with a material id and an instance id (> 0, unique in the town).
 Agents (moving objects) follow a road polyline: position(t) = road(s0 + v t) + lateral.
+
+One module of about 800 lines by design: ``_TownBuilder``'s steps (roads, raster, carparks,
+markings, heights, buildings, trees, vehicles, agents) draw from one random stream in a
+fixed order, which the world's cache key and the golden town digests pin; split across
+modules they would still be one sequence.
 """
 
 from __future__ import annotations
