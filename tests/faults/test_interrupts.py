@@ -32,7 +32,7 @@ def _cmd(tmp_path, out):
 
 
 def _run_dir(out):
-    return out / "train" / "rendbev"
+    return out / "runs"  # the run store: <out>/runs/<run key>
 
 
 def _ckpt_step(out):

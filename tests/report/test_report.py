@@ -3,6 +3,7 @@ runs are the same config), the values and trends, and the smoke matrix end to en
 
 import json
 import re
+import shutil
 
 import pytest
 from omegaconf import OmegaConf
@@ -312,18 +313,34 @@ def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
     )
 
 
+def _stored_run(out, experiment: str):
+    """The run store's directory of the report's ``+experiment=<experiment>`` run (a
+    recipe's own, not its shared stages')."""
+    found = {p.parent: OmegaConf.load(p) for p in (out / "runs").glob("*/config.yaml")}
+    found = {d: c for d, c in found.items() if c.get("experiment") == experiment}
+    if len(found) > 1:
+        found = {d: c for d, c in found.items() if c.get("stages")}
+    (run,) = found
+    return run
+
+
 @pytest.mark.slow  # two trainings, then one again
 @pytest.mark.parametrize("emptied_run", ["nuscenes_5pct", "vssim_default"])
 def test_a_run_with_bad_metrics_is_trained_again_to_the_same_tables(tmp_path, capsys, emptied_run):
-    """An emptied metrics.json is not a finished run: it is named and trained again (the run
-    resumes from its last checkpoint, at its final step, and is evaluated anew), and the
-    tables are what they were (the curve's plateau mark included)."""
+    """An emptied metrics.json is not a finished run: its exported record is the result
+    while it exists; without it the run is named and trained again (it resumes from its
+    last checkpoint, at its final step, and is evaluated anew), and the tables are what
+    they were (the curve's plateau mark included)."""
     args = _smoke_args(tmp_path, "--tables", "3.1,4.2")
     assert main(args) == 0
     md = (tmp_path / "reports" / "smoke" / "tables.md").read_text()
-    (emptied,) = (tmp_path / "out" / "report" / "runs").glob(f"{emptied_run}-*/metrics.json")
+    run = _stored_run(tmp_path / "out", emptied_run)
+    emptied = run / "metrics.json"
     emptied.write_text("{}")
     capsys.readouterr()
+    assert main(args) == 0
+    assert "2 finished before, 0 to run" in capsys.readouterr().out  # the record's
+    shutil.rmtree(tmp_path / "reports" / "runs" / run.name)
     assert main(args) == 0
     out = capsys.readouterr().out
     assert f"bad metrics, trained again: {emptied}: holds no metrics" in out
