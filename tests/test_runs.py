@@ -92,3 +92,62 @@ def test_an_unfinished_run_is_not_exported(tmp_path):
     with pytest.raises(ValueError, match="not exported, the run has no result \\(missing\\)"):
         run.export()
     assert runs.main(["export", str(run.path), "--to", str(tmp_path / "records")]) == 2
+
+
+def _pretraining(*overrides: str):
+    recipe = compose_train(
+        ["+experiment=nuscenes_5pct", "dataset=synthetic_nuscenes", "profile=smoke", *overrides]
+    )
+    return shared_stage_dir(stage_config(recipe, recipe.stages.pretrain))
+
+
+def test_a_shared_stage_is_keyed_by_everything_that_changes_its_result():
+    """A fine-tuning recipe's pretraining under another batch size or motion strategy is
+    another run (its key covered only some blocks once, and such a stage was reused with
+    another config's numbers); a speed-only key leaves it the same run."""
+    base = _pretraining()
+    assert _pretraining("data.batch_size=1") != base
+    assert _pretraining("+motion=mask") != base
+    assert _pretraining("data.num_workers=0", "trainer.progress_bar=false") == base
+
+
+def test_a_reused_stage_of_another_configuration_is_refused(tmp_path):
+    cfg = smoke_config(tmp_path)
+    run = runs.Run.of(cfg)
+    run.save_config()
+    other = smoke_config(tmp_path, ["data.batch_size=1"])
+    with pytest.raises(
+        ValueError, match=r"holds a run of another configuration \(differs in \['data'\]\)"
+    ):
+        runs.Run(other, run.path).save_config()
+
+
+def test_folders_are_not_results(tmp_path, monkeypatch):
+    """The same run wherever its folders are: the cache spelt absolute or relative, a moved
+    cache or store, a real dataset under a moved data folder, a fine-tuning stage whose
+    init_ckpt lies in a moved store."""
+    from bevlab.config import config_hash
+
+    monkeypatch.chdir(tmp_path)
+
+    def key(*overrides: str) -> str:
+        return config_hash(compose_train(["profile=smoke", *overrides]))
+
+    default = key()
+    assert key(f"paths.cache_dir={tmp_path}/data/cache") == default  # absolute spelling
+    assert key("paths.cache_dir=elsewhere/cache") == default  # a moved cache
+    assert key(f"paths.root_dir={tmp_path}/moved") == default  # store and data moved
+    real = key("dataset=nuscenes")
+    assert key("dataset=nuscenes", "paths.data_dir=/mnt/datasets") == real
+    assert key("dataset=nuscenes", "dataset.root=/mnt/other/nuscenes") != real  # other data
+
+    def finetune(root: str) -> str:
+        recipe = compose_train(
+            ["+experiment=nuscenes_5pct", "profile=smoke", f"paths.root_dir={root}"]
+        )
+        stage = stage_config(recipe, recipe.stages.finetune)
+        ckpt = shared_stage_dir(stage_config(recipe, recipe.stages.pretrain)) / "checkpoints"
+        stage.init_ckpt = str(ckpt / "last.ckpt")
+        return config_hash(stage)
+
+    assert finetune(str(tmp_path / "a")) == finetune(str(tmp_path / "b"))

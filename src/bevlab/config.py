@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
@@ -57,9 +58,35 @@ def register_resolvers() -> None:
         OmegaConf.register_new_resolver("run_key", run_key)
 
 
+def without_locations(node, locations: dict[str, str]):
+    """``node`` (a resolved config's container) with every string that is, or lies under,
+    one of ``locations`` (a folder -> its name, e.g. ``<paths.cache_dir>``) spelt by that
+    name: the same run wherever its folders are (an absolute or a relative spelling, a
+    moved cache, a finetune's ``init_ckpt`` in a moved store)."""
+    if isinstance(node, dict):
+        return {k: without_locations(v, locations) for k, v in node.items()}
+    if isinstance(node, list):
+        return [without_locations(v, locations) for v in node]
+    if isinstance(node, str):
+        for folder, name in locations.items():
+            if node == folder or node.startswith(folder.rstrip("/") + "/"):
+                return name + node[len(folder.rstrip("/")) :]
+    return node
+
+
 def result_defining(cfg: DictConfig) -> dict:
-    """The resolved config without the keys that do not change results (``VOLATILE``)."""
+    """The resolved config without the keys that do not change results (``VOLATILE``),
+    its folders (``paths.*``, and every value under one of them) by name, not location."""
     d = OmegaConf.to_container(cfg, resolve=True)
+    assert isinstance(d, dict)
+    folders = {
+        spelling: f"<paths.{k}>"
+        for k, v in (d.get("paths") or {}).items()
+        if isinstance(v, str)
+        for spelling in {v, os.path.normpath(v), str(Path(v).resolve())} - {"", ".", "/"}
+    }
+    # the longest spelling names a value first (cache_dir lies under data_dir, under root_dir)
+    d = without_locations(d, dict(sorted(folders.items(), key=lambda kv: -len(kv[0]))))
     for key in VOLATILE:
         node = d
         *parents, leaf = key.split(".")
