@@ -47,6 +47,12 @@ def _shared(tmp, *overrides):
         (["trainer.max_steps=0"], "trainer.max_steps: expected an integer >= 1, got 0"),
         (["trainer.ckpt_every=1.5"], "trainer.ckpt_every: expected an integer"),
         (["data.batch_size=0"], "data.batch_size: expected an integer >= 1"),
+        # refused before the data set-up and the training, not after them (issue 37, item 8)
+        (["data.max_val_samples=-1"], r"data.max_val_samples: expected an integer >= 1 or null"),
+        (["data.max_val_samples=0"], r"data.max_val_samples: expected an integer >= 1 or null"),
+        (["data.num_workers=-1"], "data.num_workers: expected an integer >= 0, got -1"),
+        (["seed=-1"], "seed: expected an integer >= 0, got -1"),
+        (["optim.optimizer.lr=-1"], "optim.optimizer.lr: expected a learning rate > 0, got -1"),
         (
             ["dataset=synthetic_kitti360", "loss=balanced_bce"],
             "loss.terms.bce: BalancedBCE is a multilabel loss, but dataset 'synthetic_kitti360' "
@@ -138,6 +144,11 @@ def test_nonfinite_loss_skip_counts_it(tmp_path, monkeypatch):
     [
         ("train", ["trainer.max_steps=abc"], "train: trainer.max_steps: expected an integer"),
         ("eval", ["ckpt_path={tmp}"], "eval: ckpt_path: {tmp} is a directory"),
+        (
+            "eval",
+            ["model=ipm", "data.max_val_samples=0"],
+            "data.max_val_samples: expected an integer >= 1",
+        ),
     ],
 )
 def test_entry_points_say_it_in_one_line_and_exit_2(

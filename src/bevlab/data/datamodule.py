@@ -69,6 +69,11 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
         self.fraction, self.fraction_rule = label_fraction, fraction_rule
         self.batch_size, self.num_workers = batch_size, num_workers
         self.seed, self.max_val_samples, self.on_error = seed, max_val_samples, on_error
+        if max_val_samples is not None and max_val_samples < 1:
+            raise ValueError(
+                f"data.max_val_samples: expected an integer >= 1 or null (the whole split), "
+                f"got {max_val_samples}"
+            )
         if curve_samples is not None and curve_samples < 1:
             raise ValueError(f"data.curve_samples: expected an integer >= 1, got {curve_samples}")
         self.curve_samples = curve_samples

@@ -29,10 +29,24 @@ def check_job(cfg: DictConfig, *, untrained: bool = False, network: bool = True)
             f"model={group}: a non-learned baseline has nothing to train; "
             f"evaluate it with 'bevlab-eval model={group}'"
         )
-    for key in ("trainer.max_steps", "trainer.ckpt_every", "data.batch_size"):
+    for key, least, optional in (
+        ("trainer.max_steps", 1, False),
+        ("trainer.ckpt_every", 1, False),
+        ("data.batch_size", 1, False),
+        ("data.num_workers", 0, False),
+        ("seed", 0, False),
+        ("data.max_val_samples", 1, True),  # null: the whole split (0 meant that, silently)
+        ("data.curve_samples", 1, True),
+    ):
         value = OmegaConf.select(cfg, key)
-        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-            raise ValueError(f"{key}: expected an integer >= 1, got {value!r}")
+        if optional and value is None:
+            continue
+        if not isinstance(value, int) or isinstance(value, bool) or value < least:
+            expected = f"an integer >= {least}" + (" or null" if optional else "")
+            raise ValueError(f"{key}: expected {expected}, got {value!r}")
+    lr = OmegaConf.select(cfg, "optim.optimizer.lr")
+    if lr is not None and (isinstance(lr, bool) or not isinstance(lr, (int, float)) or lr <= 0):
+        raise ValueError(f"optim.optimizer.lr: expected a learning rate > 0, got {lr!r}")
     TargetConfig(**OmegaConf.to_container(cfg.ablation.targets, resolve=True))  # type: ignore[arg-type]
     check_label_fraction(cfg.ablation.label_fraction)
     for key, allowed in (
