@@ -26,10 +26,10 @@ train: $(STAMP)
 	$(PY) src/train.py $(ARGS)
 
 test: $(STAMP)
-	$(PY) -m pytest -m "not slow and not gpu" -q $(ARGS)
+	$(PY) -m pytest -q $(ARGS)
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q $(ARGS)
+	$(PY) -m pytest -m "" -q $(ARGS)
 
 # the device tests (tests/gpu); they need CUDA, so here no CUDA is an error, not a skip
 test-gpu: $(STAMP)
