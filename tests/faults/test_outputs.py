@@ -5,10 +5,12 @@ file bevlab writes has the mode the process' umask gives (others may read result
 import contextlib
 import json
 import os
+import shutil
 import stat
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from bevlab.formats.files import DiskFullError, atomic_write_bytes
@@ -75,3 +77,27 @@ def test_results_get_the_umask_mode_not_0600(tmp_path):
         assert stat.S_IMODE((tmp_path / "private.json").stat().st_mode) == 0o600
     finally:
         os.umask(old)
+
+
+def test_a_full_disk_keeps_the_previous_reports_tables_and_figures(tmp_path):
+    """The report's CSVs, tables.md and PNGs are written atomically: a full disk stops the
+    report (one line) and leaves the previous report's files as they were."""
+    import matplotlib.pyplot as plt
+
+    from bevlab.report.figures import save_figure
+    from bevlab.report.write import write_csv
+
+    with small_disk(tmp_path / "disk", "1m") as disk:
+        write_csv(disk / "table.csv", ["method", "mIoU"], [["RendBEV", "12.3"]])
+        fig = plt.figure(figsize=(2, 2))
+        save_figure(fig, disk / "figure.png")
+        old = {p.name: p.read_bytes() for p in disk.iterdir()}
+        (disk / "filler").write_bytes(b"x" * (shutil.disk_usage(disk).free - 4096))
+        with pytest.raises(DiskFullError, match="no space left on the device for table.csv"):
+            write_csv(disk / "table.csv", ["method", "mIoU"], [["RendBEV", "9" * 100_000]])
+        big = plt.figure(figsize=(8, 8))
+        big.gca().imshow(np.random.default_rng(0).random((400, 400)))
+        with pytest.raises(DiskFullError, match="no space left on the device for figure.png"):
+            save_figure(big, disk / "figure.png")
+        plt.close("all")
+        assert {p.name: p.read_bytes() for p in disk.iterdir() if p.name != "filler"} == old

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from bevlab.cli import log_to_stdout
 from bevlab.config import register_resolvers
+from bevlab.formats.files import atomic_write_bytes
 from bevlab.report import figures, matrix, tables, trends, values, write
 
 log = logging.getLogger(__name__)
@@ -97,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{len(jobs)} runs (their own records, over every invocation): "
         f"{matrix.format_duration(spent)}."
     )
-    (out / "tables.md").write_text("\n\n".join(sections) + "\n")
+    atomic_write_bytes(out / "tables.md", ("\n\n".join(sections) + "\n").encode())
     failed = [j.name for r, j in jobs.items() if status.get(r) == "failed"]
     print(
         f"[report] wrote {out / 'tables.md'} ({len(chosen)} tables, {len(jobs)} runs"

@@ -4,6 +4,7 @@ truth, IPM, depth unprojection, RendBEV (Fig. 3.6 style)."""
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -14,9 +15,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bevlab import runs  # noqa: E402
+from bevlab.formats.files import atomic_write_bytes  # noqa: E402
 from bevlab.report.values import RowValues  # noqa: E402
 
 Results = dict[str, list[RowValues]]
+
+
+def save_figure(fig, path: Path) -> None:
+    """``fig`` as a PNG at ``path``, written atomically: a full disk keeps the old figure."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def _means(rows: list[RowValues], method: str, source: str, groups: list[str]) -> list[float]:
@@ -51,7 +60,7 @@ def label_fraction_figure(res: Results, out: Path) -> Path:
     axes[0].legend(fontsize=7)
     fig.tight_layout()
     path = out / "label_fraction.png"
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -103,7 +112,7 @@ def viewpoint_figure(res: Results, out: Path) -> Path:
     axes[1].legend(fontsize=7)
     fig.tight_layout()
     path = out / "viewpoints.png"
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -154,7 +163,7 @@ def qualitative_figure(run_dir: Path, out: Path, samples: int = 3) -> Path | Non
     )
     fig.tight_layout()
     path = out / "qualitative.png"
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -211,6 +220,6 @@ def learning_curves_figure(table, jobs: dict, seeds: int, out: Path) -> Path | N
     ax.legend(fontsize=6)
     fig.tight_layout()
     path = out / f"learning_curves_{table.id.replace('.', '_')}.png"
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     plt.close(fig)
     return path

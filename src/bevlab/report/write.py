@@ -7,6 +7,7 @@ import csv
 import io
 from pathlib import Path
 
+from bevlab.formats.files import atomic_write_bytes
 from bevlab.report.matrix import DataSource, Job, format_duration
 from bevlab.report.stats import LEVEL, MIN_CELLS, REPLICATES, Estimate
 from bevlab.report.tables import Run, Table
@@ -204,4 +205,4 @@ def write_csv(path: Path, head: list[str], rows: list[list[str]]) -> None:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(head)
     w.writerows(rows)
-    path.write_text(buf.getvalue())
+    atomic_write_bytes(path, buf.getvalue().encode())  # a full disk keeps the old table
