@@ -143,8 +143,29 @@ def _fake_job(tmp_path, run: Run, metrics: dict, text: str | None = None) -> mat
     d.mkdir(parents=True, exist_ok=True)
     full = {"step": 4, "val/mIoU": 0.1, **metrics}
     (d / "metrics.json").write_text(json.dumps(full) if text is None else text)
+    if text is None:
+        (d / "counts.json").write_text(json.dumps(_counts_of(full)))
     cfg = OmegaConf.create({"data": {"batch_size": 8}, "trainer": {"max_steps": 4}})
     return matrix.Job(run, [], cfg, runs.Run(cfg, d))
+
+
+def _counts_of(metrics: dict, cells: float = 1e6) -> dict:
+    """A counts.json that agrees with ``metrics``' IoUs: per prefix and class, TP = IoU x
+    ``cells``, FN = 1000 (every class scored, ``stats.MIN_CELLS``), FP the rest, over two
+    sequences."""
+    out: dict = {}
+    for key, value in metrics.items():
+        prefix, _, name = key.partition("/IoU/")
+        if name and isinstance(value, (int, float)):
+            out.setdefault(prefix, {})[name] = value
+    blocks = {}
+    for prefix, ious in out.items():
+        tp = [q * cells for q in ious.values()]
+        fn = [1000.0] * len(tp)
+        fp = [cells - t - f for t, f in zip(tp, fn)]
+        half = [[v / 2 for v in row] for row in (tp, fp, fn)]
+        blocks[prefix] = {"classes": list(ious), "samples": 8, "sequences": {"a": half, "b": half}}
+    return blocks
 
 
 @pytest.mark.parametrize(
@@ -176,6 +197,47 @@ def test_a_bad_metrics_file_is_never_reported_and_is_trained_again(
     row = next(r for r in t.rows if r.run == run)
     ours = values.bevlab_values(t, row, {run: job}, status)
     assert ours.values == [None] * len(t.columns) and ours.status == "not run yet"
+
+
+@pytest.mark.parametrize(
+    "damage, problem",
+    [
+        (None, None),
+        (lambda c: c["val"]["sequences"]["a"][0].__setitem__(0, -5.0), "must be finite and >= 0"),
+        (
+            lambda c: c["val"]["sequences"]["a"].__setitem__(
+                2, [1000 * v for v in c["val"]["sequences"]["a"][2]]
+            ),
+            "disagrees with metrics.json: val/IoU/",
+        ),
+        ("torn", "unreadable"),
+    ],
+    ids=["agreeing", "negative-tp", "fn-x1000", "torn"],
+)
+def test_counts_are_checked_against_metrics_before_a_mean_or_interval(tmp_path, damage, problem):
+    """counts.json's counts are non-negative and give metrics.json's IoUs, or the row has
+    neither a Mean nor an interval (a Mean over other classes, or an interval that
+    excludes its own point, was shown before)."""
+    t = tables.by_id("3.8")
+    run = Run("seq_t")
+    job = _fake_job(tmp_path, run, _metrics("val", t, 0.3))
+    path = job.run_dir / "counts.json"
+    if damage == "torn":
+        path.write_text(path.read_text()[:40])
+    elif damage is not None:
+        counts = json.loads(path.read_text())
+        damage(counts)
+        path.write_text(json.dumps(counts))
+    row = next(r for r in t.rows if r.run == run)
+    ours = values.bevlab_values(t, row, {run: job}, {})
+    assert ours.values == pytest.approx([30.0] * len(t.columns))
+    if problem is None:
+        assert ours.mean == pytest.approx(30.0) and ours.reps is not None
+        lo, hi = ours.estimate().interval()
+        assert lo <= ours.mean <= hi
+    else:
+        assert ours.mean is None and ours.reps is None
+        assert "no mean nor interval" in ours.status and problem in ours.status, ours.status
 
 
 def test_a_missing_class_key_is_named_not_a_traceback(tmp_path):
@@ -401,7 +463,9 @@ def _study_results(table: str, objects: dict[str, float], layout: float = 30.0) 
     rows = []
     for method, obj in objects.items():
         vals = [obj if c in tables.OBJECTS else layout for _, c in t.columns]
-        rows.append(values.RowValues("", method, "bevlab", vals, sum(vals) / len(vals)))
+        row = values.RowValues("", method, "bevlab", vals, sum(vals) / len(vals))
+        row.scored = [True] * len(vals)  # as its counts would say
+        rows.append(row)
     return {table: rows}
 
 

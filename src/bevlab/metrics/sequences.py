@@ -62,7 +62,8 @@ class SequenceCounts:
 def read_counts(path: Path) -> dict[str, dict]:
     """A run's ``counts.json`` (prefix -> classes and per-sequence counts); {} when the
     run has none (it finished before counts were written); ValueError naming the file
-    when it is unreadable or not in this layout."""
+    when it is unreadable, not in this layout, or holds a count that is negative or not
+    finite."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())
@@ -81,4 +82,10 @@ def read_counts(path: Path) -> dict[str, dict]:
             raise ValueError(
                 f"{path}: '{prefix}' is not {{classes: [names], sequences: {{id: [[tp], [fp], [fn]]}}}}"
             )
+        for seq, v in seqs.items():
+            t = torch.tensor(v, dtype=torch.float64)
+            if not (t.isfinite().all() and (t >= 0).all()):
+                raise ValueError(
+                    f"{path}: '{prefix}' sequence {seq}: counts must be finite and >= 0, got {v}"
+                )
     return data

@@ -13,7 +13,14 @@ import numpy as np
 
 from bevlab.metrics import read_counts
 from bevlab.report.matrix import Job, format_duration
-from bevlab.report.stats import MIN_CELLS, Estimate, iou_replicates, seed_draws, sequence_draws
+from bevlab.report.stats import (
+    MIN_CELLS,
+    Estimate,
+    iou,
+    iou_replicates,
+    seed_draws,
+    sequence_draws,
+)
 from bevlab.report.tables import OBJECTS, Row, Run, Table, seeded
 
 
@@ -47,7 +54,13 @@ class RowValues:
         return self.gain is not None and self.noise is not None and self.gain > self.noise
 
     def _scored(self) -> list[bool]:
-        return self.scored if self.scored is not None else [True] * len(self.values)
+        """The columns a mean may read: bevlab's, those its counts scored (Unscored without
+        trusted counts: a mean of other classes is never shown); the thesis', all."""
+        if self.scored is not None:
+            return self.scored
+        if self.source == "bevlab" and any(v is not None for v in self.values):
+            raise Unscored(f"{self.method}: {self.status}")
+        return [True] * len(self.values)
 
     def column(self, j: int) -> Estimate:
         return Estimate(self.values[j], None if self.reps is None else self.reps[:, j])
@@ -103,16 +116,34 @@ def thesis_values(table: Table, row: Row, paper: list[dict[str, str]]) -> RowVal
     return None
 
 
-def _column_counts(job: Job, prefix: str, table: Table) -> tuple[list[str], np.ndarray, int]:
+# how far an IoU recomputed from counts.json may be from metrics.json's (float rounding)
+AGREEMENT = 1e-6
+
+
+def _column_counts(
+    job: Job, prefix: str, table: Table, metrics: dict
+) -> tuple[list[str], np.ndarray, int]:
     """The run's per-sequence counts of the table's columns: sequence ids, (n, 3, columns)
-    and the number of samples; ValueError when ``counts.json`` is missing the prefix or
-    is bad."""
+    and the number of samples; ValueError when ``counts.json`` is missing the prefix, is
+    bad (``read_counts``), or its IoU of a column disagrees with ``metrics.json``'s."""
+    name = f"{job.run_dir.name}/counts.json"
     block = read_counts(job.run_dir / "counts.json").get(prefix)
     if block is None:
-        raise ValueError(f"no '{prefix}' in {job.run_dir.name}/counts.json")
+        raise ValueError(f"no '{prefix}' in {name}")
+    missing = [c for _, c in table.columns if c not in block["classes"]]
+    if missing:
+        raise ValueError(f"{name}: '{prefix}' has no class '{missing[0]}'")
     idx = [block["classes"].index(c) for _, c in table.columns]
     seqs = sorted(block["sequences"])
     counts = np.array([block["sequences"][q] for q in seqs], dtype=float)[:, :, idx]
+    recomputed = iou(counts.sum(0))
+    for (_, c), value in zip(table.columns, recomputed):
+        stated = metrics[f"{prefix}/IoU/{c}"]
+        if abs(value - stated) > AGREEMENT:
+            raise ValueError(
+                f"{name} disagrees with metrics.json: {prefix}/IoU/{c} is {value:.6f} from "
+                f"the counts, {stated:.6f} in metrics.json"
+            )
     return seqs, counts, int(block.get("samples", 0))
 
 
@@ -142,32 +173,35 @@ def bevlab_values(
         if missing:
             out.status = f"no {missing[0]} in {job.run_dir.name}/metrics.json"
             return out
-        finished.append((job, [100 * m[f"{row.prefix}/IoU/{c}"] for _, c in table.columns]))
+        finished.append((job, m))
     if not finished:
         out.status = status.get(row.run, "not run")
         return out
-    vals = np.array([v for _, v in finished])  # (seeds, columns)
+    vals = np.array(
+        [[100 * m[f"{row.prefix}/IoU/{c}"] for _, c in table.columns] for _, m in finished]
+    )  # (seeds, columns)
     out.values, out.seeds = vals.mean(0).tolist(), len(finished)
     notes = [row.note] if row.note else []
     if len(finished) < seeds:
         notes.append(f"{len(finished)} of {seeds} seeds finished")
     try:
-        counts = [_column_counts(job, row.prefix, table) for job, _ in finished]
+        counts = [_column_counts(job, row.prefix, table, m) for job, m in finished]
         if any(c[0] != counts[0][0] for c in counts):
             raise ValueError("the seeds were evaluated on different sequences")
     except ValueError as e:
-        notes.append(f"no interval: {e}")
-        counts = None
-    if counts is not None:
-        seqs, first, out.samples = counts[0]
-        out.sequences = len(seqs)
-        true_cells = first[:, 0].sum(0) + first[:, 2].sum(0)  # TP + FN: valid true cells
-        out.scored = (true_cells >= MIN_CELLS).tolist()
-        draws = (
-            sequence_draws(seqs),
-            seed_draws(len(finished), f"{table.id}|{row.group}|{row.method}"),
-        )
-        out.reps = 100 * iou_replicates([c[1] for c in counts], *draws)
+        # the Mean is over the classes the counts say can be scored: without trusted
+        # counts there is neither a Mean nor an interval, never a Mean of other classes
+        out.status = "; ".join([*notes, f"no mean nor interval: {e}"])
+        return out
+    seqs, first, out.samples = counts[0]
+    out.sequences = len(seqs)
+    true_cells = first[:, 0].sum(0) + first[:, 2].sum(0)  # TP + FN: valid true cells
+    out.scored = (true_cells >= MIN_CELLS).tolist()
+    draws = (
+        sequence_draws(seqs),
+        seed_draws(len(finished), f"{table.id}|{row.group}|{row.method}"),
+    )
+    out.reps = 100 * iou_replicates([c[1] for c in counts], *draws)
     keep = np.array(out._scored())
     if keep.any():
         per_seed = vals[:, keep].mean(1)
