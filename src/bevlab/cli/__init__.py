@@ -15,6 +15,7 @@ import os
 import sys
 from collections.abc import Callable
 
+from bevlab.console import quiet_console
 from bevlab.formats.files import DiskFullError
 from bevlab.run_lock import RunDirLocked
 
@@ -44,6 +45,8 @@ def user_errors_in_one_line(prog: str) -> Callable:
 def log_to_stdout() -> None:
     """bevlab's progress messages (``logging``, INFO and up) on stdout, for the entry points
     that Hydra does not start (sweeps, the report); Hydra's jobs log to the console and
-    their ``<task>.log`` by Hydra's own logging config."""
+    their ``<task>.log`` by Hydra's own logging config. Other packages' noise filtered
+    (``bevlab.console``)."""
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, stream=sys.stdout, format="%(message)s")
+    quiet_console()

@@ -13,6 +13,7 @@ from omegaconf import DictConfig
 
 from bevlab.cli import user_errors_in_one_line
 from bevlab.config import register_resolvers
+from bevlab.console import quiet_console
 
 register_resolvers()
 
@@ -22,6 +23,7 @@ register_resolvers()
 def main(cfg: DictConfig) -> None:
     from bevlab.jobs import evaluate_job
 
+    quiet_console()  # after Hydra's logging set-up
     evaluate_job(cfg, Path(HydraConfig.get().runtime.output_dir))
 
 

@@ -15,6 +15,7 @@ from omegaconf import DictConfig
 
 from bevlab.cli import user_errors_in_one_line
 from bevlab.config import register_resolvers
+from bevlab.console import quiet_console
 
 register_resolvers()
 
@@ -24,6 +25,7 @@ register_resolvers()
 def main(cfg: DictConfig) -> None:
     from bevlab.jobs import train
 
+    quiet_console()  # after Hydra's logging set-up
     train(cfg, Path(HydraConfig.get().runtime.output_dir))
 
 
