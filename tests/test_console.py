@@ -34,13 +34,16 @@ def test_each_warning_filter_drops_its_warning_and_no_other(name):
 def test_a_training_in_a_log_file_shows_each_line_once_and_no_noise(tmp_path):
     """stdout and stderr not a terminal (``make train > train.log``)."""
     done = run_script(
-        "train.py", "profile=smoke", f"paths.output_dir={tmp_path}",
-        f"paths.cache_dir={smoke_cache()}",
+        "train.py", "profile=smoke", "trainer.progress_bar=true",
+        f"paths.output_dir={tmp_path}", f"paths.cache_dir={smoke_cache()}",
     )  # fmt: skip
     out = done.stdout + done.stderr
     assert done.returncode == 0, out[-3000:]
     for text in ("litlogger", "LeafSpec", "limit_val_batches=1.0", "No CUDA runtime"):
         assert text not in out, text
     assert out.count("`Trainer.fit` stopped: `max_steps=4` reached.") == 1, out[-3000:]
+    # progress as log lines, not a bar that prints once at the end (issue 37)
+    assert "step 4/4  loss " in out and " s/step  ETA 0m00s" in out, out[-3000:]
+    assert "Epoch 0/" not in out and "v_num" not in out
     # Lightning's warning about a value the user sets (trainer.log_every_n_steps) stays
     assert "smaller than the logging interval" in out

@@ -46,5 +46,5 @@ def test_a_wheel_runs_bevlab_train_from_an_empty_directory(tmp_path):
         env=env, cwd=empty, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
-    (metrics,) = (empty / "outputs" / "train").rglob("metrics.json")
+    (metrics,) = (empty / "outputs" / "runs").rglob("metrics.json")  # the run store
     assert '"step": 2' in metrics.read_text()

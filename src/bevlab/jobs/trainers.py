@@ -9,6 +9,7 @@ configs (several loggers at once: ``logger=[csv,wandb]``)."""
 from __future__ import annotations
 
 import inspect
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from bevlab.allocator import keep_freed_memory
 from bevlab.lit.callbacks import StepTimer, Visualiser
 from bevlab.lit.checkpointing import AtomicCheckpointIO, LastCheckpoint, SaveOnInterrupt
 from bevlab.lit.curve import LearningCurve
+from bevlab.lit.progress import LogProgress
 
 # bevlab's keys in trainer.*: they configure the run, not Lightning's Trainer
 BEVLAB_KEYS = {
@@ -64,6 +66,11 @@ def lightning_args(trainer: DictConfig) -> dict:
                 f"others"
             )
     return args
+
+
+def terminal() -> bool:
+    """stdout is a terminal: Rich's progress bars; otherwise (a log file) log lines."""
+    return sys.stdout.isatty()
 
 
 def configure_process(trainer: DictConfig) -> None:
@@ -150,11 +157,12 @@ class Trainers:
         """The fit's Trainer: every Lightning argument of ``trainer.*``;
         ``run_dir/checkpoints/last.ckpt`` every ``trainer.ckpt_every`` steps, when training
         ends and on SIGTERM / Ctrl-C; the step timer, the visualiser (BEV jobs), a progress
-        bar, the configured loggers and callbacks and ``callbacks`` (e.g. a sweep's
-        pruning); with a ``curve``, validation (of the datamodule's ``curve_set``) every
-        ``curve.every`` steps."""
+        bar (on a terminal; log lines of ``LogProgress`` otherwise), the configured loggers
+        and callbacks and ``callbacks`` (e.g. a sweep's pruning); with a ``curve``,
+        validation (of the datamodule's ``curve_set``) every ``curve.every`` steps."""
         last = run_dir / "checkpoints" / "last.ckpt"
         progress = bool(self.trainer.progress_bar)
+        bar = progress and terminal()
         everything = [
             LastCheckpoint(last, self.trainer.ckpt_every),
             SaveOnInterrupt(last),
@@ -166,7 +174,7 @@ class Trainers:
         if self.bev:  # the visualiser draws BEV predictions
             everything.append(Visualiser(str(run_dir), self.trainer.get("vis_every", 0)))
         if progress:
-            everything.append(L.pytorch.callbacks.RichProgressBar())
+            everything.append(L.pytorch.callbacks.RichProgressBar() if bar else LogProgress())
         return L.Trainer(
             **{
                 "num_sanity_val_steps": 0,
@@ -179,7 +187,7 @@ class Trainers:
             limit_val_batches=1.0 if curve else 0,
             logger=self.build_loggers(run_dir) or False,
             callbacks=everything,
-            enable_progress_bar=progress,
+            enable_progress_bar=bar,
             enable_checkpointing=False,  # LastCheckpoint writes the run's one checkpoint
             default_root_dir=str(run_dir),
             plugins=[AtomicCheckpointIO()],
@@ -187,8 +195,9 @@ class Trainers:
 
     def eval(self, **kwargs) -> L.Trainer:
         """A Trainer that scores evaluation splits: the job's placement; no logger,
-        checkpoint or callback but the progress bar; ``kwargs``: further arguments."""
-        progress = bool(self.trainer.progress_bar)
+        checkpoint or callback but the progress bar (on a terminal); ``kwargs``: further
+        arguments."""
+        progress = bool(self.trainer.progress_bar) and terminal()
         return L.Trainer(
             **self.placement,
             **kwargs,

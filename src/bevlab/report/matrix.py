@@ -27,6 +27,7 @@ from omegaconf import DictConfig
 from bevlab import runs
 from bevlab.formats.files import atomic_write_bytes
 from bevlab.jobs import environment
+from bevlab.lit.progress import format_duration
 from bevlab.report.tables import Run, Table, seeded
 from bevlab.sweep.trial import compose_train
 
@@ -226,8 +227,3 @@ def export(job: Job) -> None:
     the report keeps none."""
     if job.stored.records is not None and job.run_dir == job.stored.path:
         job.stored.export()
-
-
-def format_duration(seconds: float) -> str:
-    s = int(round(seconds))
-    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
