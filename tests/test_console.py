@@ -15,8 +15,8 @@ def test_each_log_filter_drops_its_line_and_no_other(name, caplog):
     logger_name, text = LOG_FILTERS[name]
     quiet_console()
     with caplog.at_level(logging.INFO):
-        logging.getLogger(logger_name).info("before %s after", text)
-        logging.getLogger(logger_name).info("a line about the run")
+        logging.getLogger(logger_name).warning("before %s after", text)
+        logging.getLogger(logger_name).warning("a line about the run")
     assert [r.getMessage() for r in caplog.records] == ["a line about the run"]
 
 

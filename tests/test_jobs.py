@@ -83,7 +83,7 @@ def test_the_environment_is_recorded():
 # bevlab's layers, bottom to top: a module imports from its own layer or lower ones only
 LAYERS = [
     {"formats", "geometry", "config", "allocator", "lifetime", "run_lock", "results", "runs",
-     "utilisation", "visualise", "cli"},
+     "utilisation", "visualise", "console", "cli"},
     {"world"},
     {"data", "models", "losses", "metrics"},
     {"render"},

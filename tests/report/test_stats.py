@@ -60,11 +60,12 @@ def test_rows_average_seeds_bootstrap_sequences_and_drop_rare_classes(tmp_path):
     t = tables.by_id("3.8")
     row = next(r for r in t.rows if r.run == Run("seq_t"))
     C = len(t.columns)
-    # every class: TP 600, FN 600 in each of 2 sequences (IoU 0.5, 2400 true cells), but
-    # the last class has 10 true cells only: too rare to score
-    seq = [[600.0] * (C - 1) + [5.0], [0.0] * C, [600.0] * (C - 1) + [0.0]]
+    # every class: TP 600 and FN 900 / 600 / 400 in each of 2 sequences (IoU 0.4 / 0.5 /
+    # 0.6 for the three seeds, at least 2000 true cells), but the last class has 10 true
+    # cells only: too rare to score
     jobs = {}
-    for k, iou in enumerate((0.4, 0.5, 0.6)):
+    for k, (iou, fn) in enumerate(((0.4, 900.0), (0.5, 600.0), (0.6, 400.0))):
+        seq = [[600.0] * (C - 1) + [5.0], [0.0] * C, [fn] * (C - 1) + [0.0]]
         run = seeded(row.run, k)
         ious = [iou] * (C - 1) + [1.0]
         jobs[run] = _job(tmp_path, run, t, ious, _counts(t, {"s1": seq, "s2": seq}))
@@ -75,9 +76,9 @@ def test_rows_average_seeds_bootstrap_sequences_and_drop_rare_classes(tmp_path):
     assert r.std == pytest.approx(10.0)  # std of 40, 50, 60
     assert (r.samples, r.sequences) == (6, 2)
     lo, hi = r.estimate().interval()
-    assert lo == pytest.approx(50.0) and hi == pytest.approx(50.0)  # identical sequences
+    assert 40.0 <= lo < 50.0 < hi <= 60.0  # identical sequences: the seeds' spread alone
     cells = "|".join(__import__("bevlab.report.write", fromlist=["cells"]).cells(t, r))
-    assert "too rare" in cells and "50.0 ± 10.0 (50.0..50.0)" in cells
+    assert "too rare" in cells and f"50.0 ± 10.0 ({lo:.1f}..{hi:.1f})" in cells
     # a seed that has not finished is named, the others still count
     (jobs[seeded(row.run, 2)].run_dir / "metrics.json").unlink()
     r = values.bevlab_values(t, row, jobs, {}, seeds=3)
@@ -90,9 +91,10 @@ def test_differences_on_the_same_sequences_are_paired(tmp_path):
     t = tables.by_id("3.8")
     C = len(t.columns)
     per_seq = {f"s{i}": [[100.0 * (i + 1)] * C, [50.0 * i] * C, [300.0] * C] for i in range(6)}
+    iou = 2100.0 / (2100.0 + 750.0 + 1800.0)  # the counts' own: TP, FP, FN summed
     rows = []
     for row in t.rows[:2]:
-        job = _job(tmp_path, row.run, t, [0.3] * C, _counts(t, per_seq))
+        job = _job(tmp_path, row.run, t, [iou] * C, _counts(t, per_seq))
         rows.append(values.bevlab_values(t, row, {row.run: job}, {}))
     diff = rows[0].estimate() - rows[1].estimate()
     assert np.all(diff.reps == 0.0) and stats.verdict([diff]) == "inconclusive"
@@ -100,17 +102,20 @@ def test_differences_on_the_same_sequences_are_paired(tmp_path):
     assert hi - lo > 1.0  # each row alone varies with the sequences drawn
 
 
-def test_missing_counts_give_numbers_without_intervals(tmp_path):
+def test_missing_counts_give_the_classes_values_without_a_mean_or_interval(tmp_path):
+    """The Mean is over the classes the counts can score: without counts, none is shown
+    (a Mean over every class would mean something else)."""
     t = tables.by_id("3.8")
     row = t.rows[0]
     job = _job(tmp_path, row.run, t, [0.3] * len(t.columns), {})
     (job.run_dir / "counts.json").unlink()
     r = values.bevlab_values(t, row, {row.run: job}, {})
-    assert r.mean == pytest.approx(30.0) and r.reps is None
-    assert "no interval: no 'val' in" in r.status
+    assert r.values == pytest.approx([30.0] * len(t.columns))
+    assert r.mean is None and r.reps is None
+    assert "no mean nor interval: no 'val' in" in r.status
     (job.run_dir / "counts.json").write_text("{not json")
     r = values.bevlab_values(t, row, {row.run: job}, {})
-    assert "counts.json: unreadable" in r.status
+    assert r.mean is None and "counts.json: unreadable" in r.status
 
 
 def test_plan_trains_trend_rows_with_every_seed(tmp_path):
@@ -132,10 +137,11 @@ def test_a_run_still_climbing_is_marked_against_the_seed_noise(tmp_path):
     t = tables.by_id("3.8")
     row = next(r for r in t.rows if r.run == Run("seq_t"))
     C = len(t.columns)
-    seq = [[600.0] * C, [0.0] * C, [600.0] * C]
     for name, gains, climbing in (("flat", (0.03, 0.05), False), ("up", (0.3, 0.5), True)):
         jobs = {}
         for k, (iou, gain) in enumerate(zip((0.4, 0.6), gains)):
+            fn = 600.0 * (1 - iou) / iou  # TP 600: IoU iou
+            seq = [[600.0] * C, [0.0] * C, [fn] * C]
             run = seeded(row.run, k)
             job = _job(tmp_path / name, run, t, [iou] * C, _counts(t, {"s1": seq, "s2": seq}))
             m = json.loads((job.run_dir / "metrics.json").read_text())
