@@ -95,6 +95,24 @@ def test_params_on_the_command_line_replace_the_files(tmp_path):
     assert [(p.name, p.choices) for p in spec.params] == [("x", (7, 8))]
 
 
+def test_a_parameter_the_config_lacks_is_refused_before_any_trial(tmp_path, capsys):
+    """An unknown key failed every trial (one traceback each), exited 0 and spent the
+    budget, so a rerun did nothing: the trials' config is checked first."""
+    from bevlab.cli.sweep import main
+
+    out = tmp_path / "out"
+    path = _spec_file(
+        tmp_path, "unknown",
+        params={"model.no_such_key": {"type": "categorical", "choices": [1, 2]}},
+        objective={"metric": "val/mIoU", "direction": "maximize"}, sampler={"name": "grid"},
+        overrides=["profile=smoke", f"paths.output_dir={out}"], output_dir=str(out),
+    )  # fmt: skip
+    assert main([f"sweep={path}"]) == 2
+    err = capsys.readouterr().err
+    assert "refused before any trial" in err and "model.no_such_key" in err, err
+    assert not out.exists() or not any(out.rglob("*"))  # no study, no trial
+
+
 def _sweep_cli(*args):
     return subprocess.run(
         [sys.executable, str(ROOT / "src" / "sweep.py"), *args],

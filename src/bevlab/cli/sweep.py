@@ -31,7 +31,8 @@ def main(argv: list[str] | None = None) -> int:
         print("sweep: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130
     except (ValueError, OSError, StorageError) as e:
-        print(f"sweep: {e}", file=sys.stderr)  # a bad storage, a read-only output folder
+        # a bad storage, a read-only output folder, trials whose config is refused
+        print(f"sweep: {e}", file=sys.stderr)
         return 2
 
 

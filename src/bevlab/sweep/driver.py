@@ -23,7 +23,7 @@ import time
 import optuna
 from optuna.trial import TrialState
 
-from bevlab.sweep.spec import SweepSpec, format_value
+from bevlab.sweep.spec import TRAIN_RUNNER, SpecError, SweepSpec, format_value
 from bevlab.sweep.storage import open_storage
 
 log = logging.getLogger(__name__)
@@ -137,8 +137,35 @@ def trial_overrides(spec: SweepSpec, params: dict) -> list[str]:
     return base + list(spec.overrides) + [f"{k}={format_value(v)}" for k, v in params.items()]
 
 
+def check_trial_config(spec: SweepSpec) -> None:
+    """A training sweep's trials compose into a job that ``check_job`` accepts, checked on
+    its first point (each parameter at its first choice or its low bound) before any trial
+    runs: an unknown parameter key would otherwise fail every trial and spend the budget.
+    SpecError naming the problem."""
+    if spec.runner != TRAIN_RUNNER:
+        return
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from bevlab.jobs import check_job
+    from bevlab.sweep.trial import compose_train
+
+    first = {p.name: p.choices[0] if p.choices else p.low for p in spec.params}
+    overrides = trial_overrides(spec, first)
+    try:
+        check_job(compose_train(overrides))
+    except (HydraException, OmegaConfBaseException, ValueError) as e:
+        message = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise SpecError(
+            f"{spec.name}: its trials' config ({' '.join(overrides)}) is refused before any "
+            f"trial: {message}"
+        ) from None
+
+
 def run_sweep(spec: SweepSpec) -> optuna.Study:
-    """Run trials until the study's budget is spent and no trial is left running."""
+    """Run trials until the study's budget is spent and no trial is left running (the
+    trials' config checked first, ``check_trial_config``)."""
+    check_trial_config(spec)
     study = load_study(spec)
     runner = load_runner(spec.runner)
     budget = spec.budget()

@@ -38,6 +38,7 @@ SPEC_KEYS = {
 }
 PARAM_TYPES = ("categorical", "int", "float")
 SAMPLERS = ("grid", "tpe", "random", "nsga2")
+TRAIN_RUNNER = "bevlab.sweep.trial:train_trial"  # a trial is a bevlab training
 PRUNERS = ("none", "median", "successive_halving", "hyperband")
 
 
@@ -278,7 +279,7 @@ def load_spec(args: list[str], sweeps_dir: Path) -> tuple[SweepSpec, bool]:
         n_trials=n_trials,
         storage=raw.get("storage"),
         heartbeat_interval=hb,
-        runner=raw.get("runner") or "bevlab.sweep.trial:train_trial",
+        runner=raw.get("runner") or TRAIN_RUNNER,
         output_dir=Path(raw.get("output_dir") or "outputs"),
     )
     if spec.is_grid:
