@@ -235,6 +235,21 @@ def test_a_crashing_trial_is_recorded_and_the_study_goes_on(tmp_path, monkeypatc
     assert "no_such_metric" in study.trials[0].user_attrs["error"]
 
 
+def test_a_sweep_whose_every_trial_failed_exits_non_zero(tmp_path, monkeypatch, capsys):
+    """It exited 0 with nothing measured."""
+    from bevlab.cli.sweep import main
+
+    monkeypatch.setenv("TOY_LOG", str(tmp_path / "log"))
+    path = _toy(
+        tmp_path,
+        objective={"metric": "no_such_metric", "direction": "maximize"},
+        params={"x": {"type": "categorical", "choices": [1, 2]}},
+    )
+    assert main([f"sweep={path}"]) == 1
+    err = capsys.readouterr().err
+    assert "sweep: every trial failed (2); the first: " in err and "no_such_metric" in err
+
+
 def _worker(spec_path, env, *args):
     return subprocess.Popen(
         [sys.executable, str(ROOT / "src" / "sweep.py"), f"sweep={spec_path}", *args],

@@ -43,6 +43,11 @@ def sweep(spec, report: bool) -> int:
     study = load_study(spec, create=False) if report else run_sweep(spec)
     out = write_report(study, spec)
     print(f"{summary(study)}; report in {out}")
+    failed = [t for t in study.trials if t.state.name == "FAIL"]
+    if study.trials and len(failed) == len(study.trials):  # nothing was measured
+        first = failed[0].user_attrs.get("error", "no error recorded")
+        print(f"sweep: every trial failed ({len(failed)}); the first: {first}", file=sys.stderr)
+        return 1
     return 0
 
 
