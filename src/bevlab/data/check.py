@@ -27,7 +27,13 @@ from bevlab.data.datamodule import BEVDataModule
 from bevlab.formats.encodings import read_png
 from bevlab.world.schemes import IGNORE, get_scheme
 from bevlab.world.spec import DatasetSpec
-from bevlab.world.writer import FOLDERS, frame_problem, meta_problem, spec_mismatch
+from bevlab.world.writer import (
+    FOLDERS,
+    frame_problem,
+    meta_problem,
+    missing_sequences,
+    spec_mismatch,
+)
 
 
 def check_sequence(seq_dir: Path, spec: DatasetSpec | None = None) -> list[str]:
@@ -95,12 +101,9 @@ def check_dataset(root: Path, spec: DatasetSpec | None = None) -> tuple[int, lis
     for s in seqs:
         problems += check_sequence(s, spec)
     for split in spec.splits if spec is not None else ():
-        missing = [i for _, _, i in spec.sequence_ids(split) if not (root / split / i).is_dir()]
+        missing = missing_sequences(root, spec, split)
         if missing:
-            problems.append(
-                f"{root / split}: {len(missing)} sequences of dataset.world.splits.{split} "
-                f"missing (e.g. {missing[0]})"
-            )
+            problems.append(missing)
     return len(seqs), problems
 
 

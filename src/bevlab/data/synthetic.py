@@ -36,7 +36,7 @@ from bevlab.formats.encodings import (
 from bevlab.world.generate import cache_root, generate
 from bevlab.world.schemes import IGNORE, get_scheme
 from bevlab.world.spec import DatasetSpec
-from bevlab.world.writer import frame_problem, meta_problem, spec_mismatch
+from bevlab.world.writer import frame_problem, meta_problem, missing_sequences, spec_mismatch
 
 
 @dataclass
@@ -85,14 +85,11 @@ class SyntheticSequences(ReferenceFrames):
                 )
             self.meta[meta["seq_id"]] = meta
             self.index += [(meta["seq_id"], k) for k in range(len(meta["frames"]))]
-        if self.spec is not None:
-            missing = [i for _, _, i in self.spec.sequence_ids(self.split) if i not in self.meta]
-            if missing:
-                raise FileNotFoundError(
-                    f"{split_dir}: {len(missing)} sequences of dataset.world.splits."
-                    f"{self.split} missing (e.g. {missing[0]}); generate them with "
-                    f"'python -m bevlab.world.generate root={self.root}'"
-                )
+        missing = self.spec and missing_sequences(self.root, self.spec, self.split)
+        if missing:
+            raise FileNotFoundError(
+                f"{missing}; generate them with 'python -m bevlab.world.generate root={self.root}'"
+            )
         first = next(iter(self.meta.values()))
         self.scheme = get_scheme(first["scheme"])
         self.multilabel = first["multilabel"]

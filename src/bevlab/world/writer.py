@@ -87,6 +87,21 @@ def spec_mismatch(meta: dict, spec: DatasetSpec, split: str) -> str | None:
     return "; ".join(wrong) if wrong else None
 
 
+def missing_sequences(root: Path, spec: DatasetSpec, split: str) -> str | None:
+    """The sequences of ``spec``'s ``split`` that have no ``<root>/<split>/<seq_id>/meta.json``,
+    as one line naming the folder, their count and the first (None when none is missing)."""
+    split_dir = Path(root) / split
+    missing = [
+        i for _, _, i in spec.sequence_ids(split) if not (split_dir / i / "meta.json").is_file()
+    ]
+    if not missing:
+        return None
+    return (
+        f"{split_dir}: {len(missing)} sequences of dataset.world.splits.{split} missing "
+        f"(e.g. {missing[0]})"
+    )
+
+
 def frame_problem(folder: str, array, multilabel: bool) -> str | None:
     """What is wrong with the decoded PNG ``array`` of a frame file in ``folder`` (None
     when it has the format written below): RGB is 8-bit with 3 channels; depth, and the
