@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import torch
 
 
@@ -89,3 +90,15 @@ def read_counts(path: Path) -> dict[str, dict]:
                     f"{path}: '{prefix}' sequence {seq}: counts must be finite and >= 0, got {v}"
                 )
     return data
+
+
+def prefix_counts(path: Path, prefix: str) -> tuple[list[str], list[str], np.ndarray, int]:
+    """One prefix of a run's ``counts.json`` (``read_counts``): its class names, its
+    sequence ids (sorted), their counts (n, 3, C) float64 in that order, and its number of
+    samples; ValueError naming the file when the run has no counts of ``prefix``."""
+    block = read_counts(path).get(prefix)
+    if block is None:
+        raise ValueError(f"{path}: no '{prefix}' counts")
+    seqs = sorted(block["sequences"])
+    counts = np.array([block["sequences"][q] for q in seqs], dtype=np.float64)
+    return list(block["classes"]), seqs, counts, int(block.get("samples", 0))

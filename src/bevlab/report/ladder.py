@@ -30,7 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from bevlab import runs
 from bevlab.config import config_hash
-from bevlab.metrics import read_counts
+from bevlab.metrics import prefix_counts
 from bevlab.report.stats import (
     MIN_CELLS,
     Estimate,
@@ -108,11 +108,7 @@ def read_rung(
         where = run.finished_dir()
         if where is None:
             break
-        block = read_counts(where / "counts.json").get(PREFIX)
-        if block is None:
-            raise ValueError(f"{where}/counts.json: no '{PREFIX}' counts (needed by the ladder)")
-        seqs = sorted(block["sequences"])
-        c = np.array([block["sequences"][q] for q in seqs], dtype=float)  # (n, 3, C)
+        _, seqs, c, _ = prefix_counts(where / "counts.json", PREFIX)  # c: (n, 3, C)
         if not seeds:
             sequences = seqs
             true_cells = c[:, 0].sum(0) + c[:, 2].sum(0)

@@ -11,7 +11,7 @@ from importlib import resources
 
 import numpy as np
 
-from bevlab.metrics import read_counts
+from bevlab.metrics import prefix_counts
 from bevlab.report.ladder import Ladder, Step
 from bevlab.report.matrix import Job, format_duration
 from bevlab.report.stats import (
@@ -133,15 +133,11 @@ def _column_counts(
     and the number of samples; ValueError when ``counts.json`` is missing the prefix, is
     bad (``read_counts``), or its IoU of a column disagrees with ``metrics.json``'s."""
     name = f"{job.run_dir.name}/counts.json"
-    block = read_counts(job.run_dir / "counts.json").get(prefix)
-    if block is None:
-        raise ValueError(f"no '{prefix}' in {name}")
-    missing = [c for _, c in table.columns if c not in block["classes"]]
+    classes, seqs, counts, samples = prefix_counts(job.run_dir / "counts.json", prefix)
+    missing = [c for _, c in table.columns if c not in classes]
     if missing:
         raise ValueError(f"{name}: '{prefix}' has no class '{missing[0]}'")
-    idx = [block["classes"].index(c) for _, c in table.columns]
-    seqs = sorted(block["sequences"])
-    counts = np.array([block["sequences"][q] for q in seqs], dtype=float)[:, :, idx]
+    counts = counts[:, :, [classes.index(c) for _, c in table.columns]]
     recomputed = iou(counts.sum(0))
     for (_, c), value in zip(table.columns, recomputed):
         stated = metrics[f"{prefix}/IoU/{c}"]
@@ -150,7 +146,7 @@ def _column_counts(
                 f"{name} disagrees with metrics.json: {prefix}/IoU/{c} is {value:.6f} from "
                 f"the counts, {stated:.6f} in metrics.json"
             )
-    return seqs, counts, int(block.get("samples", 0))
+    return seqs, counts, samples
 
 
 def bevlab_values(
