@@ -18,15 +18,19 @@ def _cfg(tmp_path, steps=100):
     )
 
 
-def _finish(cfg, steps, seed, per_seq_iou, minutes=1.0):
+def _finish(cfg, steps, seed, per_seq_iou, minutes=1.0, ipm=None):
     """A finished run of ``cfg`` at ``steps``/``seed``: one class, each sequence's counts
-    giving IoU ``per_seq_iou[i]`` on 1000 true cells (TP + FN), no false positives."""
+    giving IoU ``per_seq_iou[i]`` on 1000 true cells (TP + FN), no false positives; with
+    ``ipm``, the IPM baseline's counts too, built the same way."""
     run = runs.Run.of(ladder.at_budget(cfg, steps, seed))
     run.path.mkdir(parents=True)
-    seqs = {f"s{i}": [[1000 * v], [0.0], [1000 * (1 - v)]] for i, v in enumerate(per_seq_iou)}
-    (run.path / "counts.json").write_text(
-        json.dumps({"val": {"classes": ["road"], "samples": 8, "sequences": seqs}})
-    )
+
+    def block(values):
+        seqs = {f"s{i}": [[1000 * v], [0.0], [1000 * (1 - v)]] for i, v in enumerate(values)}
+        return {"classes": ["road"], "samples": 8, "sequences": seqs}
+
+    counts = {"val": block(per_seq_iou)} | ({"baseline/IPM": block(ipm)} if ipm else {})
+    (run.path / "counts.json").write_text(json.dumps(counts))
     m = {"step": steps, "val/mIoU": float(np.mean(per_seq_iou)), "curve/train_minutes": minutes}
     (run.path / "metrics.json").write_text(json.dumps(m))
     run.save_config()
@@ -114,3 +118,49 @@ def test_the_report_marks_a_row_by_its_ladder_where_2n_was_trained(tmp_path):
     assert r.gain == 0 and r.ladder is not None and r.ladder.upper.steps == 200
     assert r.climbing and f"{row.method} ↑" in write.cells(t, r)
     assert "2N (200 steps) gains +5.0" in r.status and "climbing" in r.status
+
+
+def test_a_candidate_reaches_the_reference_at_its_least_close_budget_on_two_seeds(tmp_path):
+    """Item 4's rule: within 0.5 points of the reference's converged value (its longest
+    rung), the paired interval's lower end above -1, on 2 seeds; it qualifies when it
+    also keeps the sign of the reference's comparison with IPM."""
+    ref = _cfg(tmp_path)
+    seqs = [0.40, 0.42, 0.38, 0.41, 0.39, 0.40]
+    ipm = [0.35, 0.36, 0.34, 0.35, 0.37, 0.33]
+    for steps, shift in ((100, 0.0), (200, 0.002)):
+        for seed in (0, 1):
+            _finish(ref, steps, seed, [v + shift + 0.001 * seed for v in seqs], ipm=ipm)
+    cand = OmegaConf.merge(ref, {"net": {"compress": "conv1x1"}})
+    for steps, shift, minutes in ((50, -0.03, 0.5), (100, -0.002, 1.0), (200, 0.0, 2.0)):
+        for seed in (0, 1) if steps > 50 else (0,):
+            v = [v + shift + 0.001 * seed for v in seqs]
+            _finish(cand, steps, seed, v, minutes, ipm=ipm)
+    reference, candidate = ladder.Ladder.of(ref), ladder.Ladder.of(cand)
+    assert reference.converged_budget() == 100
+    value = reference.rungs[-1]
+    far, near, _ = (ladder.reaches(r, value) for r in candidate.rungs)
+    assert far[0].point == pytest.approx(-3.2) and far[1:] == (1, False)
+    assert near[0].point == pytest.approx(-0.4) and near[1:] == (2, True)
+    (versus_ipm,) = ladder.versus_baselines(candidate.rungs[1]).values()
+    assert versus_ipm.point == pytest.approx(100 * (np.mean(seqs) + 0.0005 - 0.002 - 0.35))
+    text = "\n".join(ladder.against(candidate, reference))
+    assert "its converged value (200 steps)" in text
+    assert "Reaches it at 100 steps, 1.0 training minutes." in text
+    assert "Qualifies (issue 38, item 4): yes" in text
+    # one seed within 0.5 points is not enough
+    assert ladder.reaches(candidate.rungs[0], candidate.rungs[0])[1:] == (1, False)
+
+
+def test_a_candidate_that_loses_the_sign_of_a_comparison_does_not_qualify(tmp_path):
+    """The candidate reaches the reference's mean, but where the reference beats IPM by
+    5 points, the candidate is 5 points below its IPM: it changes the sign."""
+    ref, cand = _cfg(tmp_path), _cfg(tmp_path / "candidate")
+    seqs = [0.40, 0.42, 0.38, 0.41]
+    for steps in (100, 200):
+        for seed in (0, 1):
+            _finish(ref, steps, seed, seqs, ipm=[v - 0.05 for v in seqs])
+            _finish(cand, steps, seed, seqs, ipm=[v + 0.05 for v in seqs])
+    kept = ladder.signs_kept(ladder.Ladder.of(cand).rungs[0], ladder.Ladder.of(ref).rungs[-1])
+    assert kept["baseline/IPM"][2] == "no"
+    text = "\n".join(ladder.against(ladder.Ladder.of(cand), ladder.Ladder.of(ref)))
+    assert "Qualifies (issue 38, item 4): no: at 100 steps it loses the sign" in text

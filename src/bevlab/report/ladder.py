@@ -14,8 +14,13 @@ the same bootstrap draw of val sequences and of seeds for both rungs (``report.s
   converged; its *time to accuracy* is the least budget whose mean is within ``WITHIN``
   (0.5 points) of that value: its steps and training minutes (``curve/train_minutes``).
 
-``python -m bevlab.report.ladder [--records reports/runs] OVERRIDES...`` prints the ladder
-of the training job ``bevlab-train OVERRIDES...`` would run.
+A candidate *reaches* a reference's converged value at the least budget whose paired
+difference from it is at least -``NEAR`` (0.5) points with the 90 % interval's lower end
+above ``FLOOR`` (-1 point), on ``SEEDS`` seeds (issue 38, item 4).
+
+``python -m bevlab.report.ladder [--records reports/runs] [--reference OVERRIDES] OVERRIDES...``
+prints the ladder of the training job ``bevlab-train OVERRIDES...`` would run and, with a
+reference job ('' for the default job), each rung's difference from its converged value.
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from bevlab import runs
 from bevlab.config import config_hash
-from bevlab.metrics import prefix_counts
+from bevlab.metrics import prefix_counts, read_counts
 from bevlab.report.stats import (
     MIN_CELLS,
     Estimate,
@@ -45,13 +50,16 @@ UPPER = 1.0  # ... and the 90 % interval's upper end is below this: N is converg
 SEEDS = 2  # the seeds a verdict needs
 WITHIN = 0.5  # points: time to accuracy is the least budget this close to the converged value
 FACTORS = tuple(2.0**k for k in range(-4, 5))  # budgets looked for, around the job's own
+NEAR = 0.5  # points: a candidate reaches a reference's converged value when it is at most this
+FLOOR = -1.0  # below it, with the paired 90 % interval's lower end above this, on SEEDS seeds
 PREFIX = "val"
 
 
 @dataclass
 class Rung:
     """One budget's finished seeds: per seed its mean IoU (points, scored classes), its
-    training minutes, and its per-sequence counts (n_sequences, 3, classes)."""
+    training minutes, its per-sequence counts (n_sequences, 3, classes), and those of the
+    baselines it scored on the same samples."""
 
     steps: int
     seeds: list[int]
@@ -60,6 +68,7 @@ class Rung:
     counts: list[np.ndarray]
     sequences: list[str]
     scored: np.ndarray  # (classes,) bool, of the first seed's counts
+    baselines: dict[str, list[np.ndarray]]  # "baseline/<name>" -> per seed (n, 3, classes)
 
     @property
     def mean(self) -> float:
@@ -96,52 +105,84 @@ def read_rung(
     cfg: DictConfig, steps: int, store: Path, records: Path | None, max_seeds: int = 5
 ) -> Rung | None:
     """The finished seeds (0 .. max_seeds - 1, stopping at the first missing one) of
-    ``cfg`` at ``steps`` in the run store ``store`` (or ``records``); None when seed 0 has
-    not finished. ValueError naming the file when a finished run's counts are missing or
-    bad."""
+    ``cfg`` at ``steps`` in the run store ``store`` (or ``records``), with the label-free
+    baselines each run scored on the same samples (its ``baseline/*`` counts); None when
+    seed 0 has not finished. ValueError naming the file when a finished run's counts are
+    missing or bad."""
     seeds, miou, minutes, counts = [], [], [], []
+    baselines: dict[str, list[np.ndarray]] = {}
     sequences: list[str] = []
     scored = np.zeros(0, bool)
     for seed in range(max_seeds):
-        c = at_budget(cfg, steps, seed)
-        run = runs.Run(c, store / config_hash(c), records)
+        run_cfg = at_budget(cfg, steps, seed)
+        run = runs.Run(run_cfg, store / config_hash(run_cfg), records)
         where = run.finished_dir()
         if where is None:
             break
-        _, seqs, c, _ = prefix_counts(where / "counts.json", PREFIX)  # c: (n, 3, C)
+        path = where / "counts.json"
+        _, seqs, c, _ = prefix_counts(path, PREFIX)  # c: (n, 3, C)
         if not seeds:
             sequences = seqs
             true_cells = c[:, 0].sum(0) + c[:, 2].sum(0)
             scored = true_cells >= MIN_CELLS
         elif seqs != sequences:
-            raise ValueError(f"{where}/counts.json: other val sequences than seed 0's")
+            raise ValueError(f"{path}: other val sequences than seed 0's")
+        for prefix in (p for p in read_counts(path) if p.startswith("baseline/")):
+            _, base_seqs, base, _ = prefix_counts(path, prefix)
+            if base_seqs == sequences and base.shape == c.shape:
+                baselines.setdefault(prefix, []).append(base)
         seeds.append(seed)
         miou.append(100 * float(iou(c.sum(0))[scored].mean()))
         minutes.append((run.metrics() or {}).get("curve/train_minutes"))
         counts.append(c)
     if not seeds:
         return None
-    return Rung(steps, seeds, miou, minutes, counts, sequences, scored)
+    every_seed = {k: v for k, v in baselines.items() if len(v) == len(seeds)}
+    return Rung(steps, seeds, miou, minutes, counts, sequences, scored, every_seed)
+
+
+def versus_baselines(r: Rung) -> dict[str, Estimate]:
+    """The rung's method minus each of its baselines (points, its scored classes, mean over
+    its seeds), paired: the same draws of val sequences and seeds for both."""
+    seqs = sequence_draws(r.sequences)
+    seeds = seed_draws(len(r.seeds), f"baselines|{r.steps}")
+
+    def value(counts: list[np.ndarray]) -> Estimate:
+        point = np.mean([100 * iou(c.sum(0))[r.scored].mean() for c in counts])
+        return Estimate(
+            float(point), 100 * iou_replicates(counts, seqs, seeds)[:, r.scored].mean(1)
+        )
+
+    mine = value(r.counts)
+    return {k: mine - value(v) for k, v in sorted(r.baselines.items())}
+
+
+def difference(a: Rung, b: Rung, key: str) -> tuple[Estimate, int]:
+    """``b`` minus ``a`` (points, over ``a``'s scored classes) on their common seeds
+    (seed k with seed k), paired: the same bootstrap draws of val sequences and of seeds
+    (``key`` names the pair) for both; and the number of seeds. ValueError when they were
+    evaluated on other val sequences or classes."""
+    n = min(len(a.seeds), len(b.seeds))
+    if a.sequences != b.sequences or a.counts[0].shape != b.counts[0].shape:
+        raise ValueError(
+            f"ladder: the runs at {a.steps} and {b.steps} steps were evaluated on "
+            "other val sequences or classes; they cannot be compared"
+        )
+    seqs = sequence_draws(a.sequences)
+    seeds = seed_draws(n, key)
+
+    def reps(r: Rung) -> np.ndarray:
+        return 100 * iou_replicates(r.counts[:n], seqs, seeds)[:, a.scored].mean(1)
+
+    point = float(np.mean(b.miou[:n]) - np.mean(a.miou[:n]))
+    return Estimate(point, reps(b) - reps(a)), n
 
 
 def compare(lower: Rung, upper: Rung) -> Step:
     """The paired gain of ``upper`` over ``lower`` on their common seeds, and the verdict
     on ``lower``'s budget."""
-    n = min(len(lower.seeds), len(upper.seeds))
-    if lower.sequences != upper.sequences or lower.counts[0].shape != upper.counts[0].shape:
-        raise ValueError(
-            f"ladder: the runs at {lower.steps} and {upper.steps} steps were evaluated on "
-            "other val sequences or classes; they cannot be compared"
-        )
-    seqs = sequence_draws(lower.sequences)
-    seeds = seed_draws(n, f"ladder|{lower.steps}|{upper.steps}")
-    keep = lower.scored
-
-    def reps(r: Rung) -> np.ndarray:
-        return 100 * iou_replicates(r.counts[:n], seqs, seeds)[:, keep].mean(1)
-
-    point = float(np.mean(upper.miou[:n]) - np.mean(lower.miou[:n]))
-    gain = Estimate(point, reps(upper) - reps(lower))
+    gain, n = difference(lower, upper, f"ladder|{lower.steps}|{upper.steps}")
+    point = gain.point
     _, hi = gain.interval()
     if point >= GAIN:
         verdict, why = False, f"climbing: 2N gains {point:+.2f} >= {GAIN}"
@@ -216,17 +257,124 @@ class Ladder:
         return out
 
 
+def reaches(candidate: Rung, value: Rung) -> tuple[Estimate, int, bool]:
+    """``candidate`` minus ``value`` (a reference's converged rung), paired, its seeds, and
+    whether it reaches that value: at least -``NEAR`` points, the 90 % interval's lower
+    end above ``FLOOR``, on ``SEEDS`` seeds (issue 38, item 4)."""
+    d, n = difference(value, candidate, f"against|{value.steps}|{candidate.steps}")
+    lo, _ = d.interval()
+    return d, n, n >= SEEDS and d.point >= -NEAR and lo > FLOOR
+
+
+def against(candidate: Ladder, reference: Ladder) -> list[str]:
+    """Each of ``candidate``'s rungs minus ``reference``'s converged value (its longest
+    rung; said when it has no converged budget yet) as a Markdown table, the least budget
+    that reaches it (``reaches``) with its training minutes, that rung's comparisons with
+    the baselines beside the reference's (``signs_kept``), and the verdict of issue 38's
+    item 4 (qualifies: reaches a converged reference and keeps every sign)."""
+    value = reference.rungs[-1]
+    status = (
+        f"its converged value ({value.steps} steps)"
+        if reference.converged_budget() is not None
+        else f"its longest rung ({value.steps} steps; the reference has no converged budget yet)"
+    )
+    out = [
+        f"Against the reference: {status}, {value.mean:.2f} on {len(value.seeds)} seeds.",
+        "",
+        "| steps | seeds | minus the reference [90 %] | reaches it |",
+        "|---|---|---|---|",
+    ]
+    first = None
+    for r in candidate.rungs:
+        d, n, ok = reaches(r, value)
+        lo, hi = d.interval()
+        out.append(
+            f"| {r.steps} | {n} | {d.point:+.2f} [{lo:+.2f}, {hi:+.2f}] | {'yes' if ok else 'no'} |"
+        )
+        first = first or (r if ok else None)
+    if first is None:
+        out.append(
+            f"\nNo budget reaches it (within {NEAR}, lower end above {FLOOR}, {SEEDS} seeds)."
+        )
+    else:
+        mins = "?" if first.train_minutes is None else f"{first.train_minutes:.1f}"
+        out.append(f"\nReaches it at {first.steps} steps, {mins} training minutes.")
+    shown = first or candidate.rungs[-1]
+    kept = signs_kept(shown, value)
+    out += [
+        "",
+        f"| method minus | reference ({value.steps} steps) | candidate ({shown.steps} steps) "
+        "| sign kept |",
+        "|---|---|---|---|",
+    ]
+    for name, (ref, cand, ok) in kept.items():
+        out.append(f"| {name} | {_fmt(ref)} | {_fmt(cand)} | {ok} |")
+    every = all(ok != "no" for _, _, ok in kept.values())
+    if reference.converged_budget() is None:
+        verdict = "not judged: the reference has no converged budget yet"
+    elif first is None:
+        verdict = "no: no budget reaches the reference"
+    elif not every:
+        verdict = f"no: at {first.steps} steps it loses the sign of a comparison"
+    else:
+        verdict = f"yes: reaches the reference at {first.steps} steps and keeps every sign"
+    return out + [f"\nQualifies (issue 38, item 4): {verdict}."]
+
+
+def signs_kept(candidate: Rung, reference: Rung) -> dict[str, tuple[Estimate, Estimate, str]]:
+    """Per baseline both rungs scored: the reference's and the candidate's method minus it
+    (``versus_baselines``), and whether the candidate keeps the reference's sign with an
+    interval that excludes zero: "yes", "no", or "the reference's is inconclusive" (its
+    interval holds zero: nothing to keep)."""
+    theirs, ours = versus_baselines(reference), versus_baselines(candidate)
+
+    def sign(e: Estimate) -> int:
+        lo, hi = e.interval()
+        return 1 if lo > 0 else -1 if hi < 0 else 0
+
+    out = {}
+    for name in sorted(theirs.keys() & ours.keys()):
+        want = sign(theirs[name])
+        ok = (
+            "the reference's is inconclusive"
+            if want == 0
+            else "yes"
+            if sign(ours[name]) == want
+            else "no"
+        )
+        out[name] = (theirs[name], ours[name], ok)
+    return out
+
+
+def _fmt(e: Estimate) -> str:
+    lo, hi = e.interval()
+    return f"{e.point:+.2f} [{lo:+.2f}, {hi:+.2f}]"
+
+
 def main(argv=None) -> None:
     from bevlab.sweep.trial import compose_train
 
     p = argparse.ArgumentParser(description="the budget ladder of a training job")
     p.add_argument("--records", type=Path, default=Path("reports/runs"))
+    p.add_argument(
+        "--reference",
+        metavar="OVERRIDES",
+        help="a reference job's overrides in one argument ('' for the default job): each "
+        "rung is compared with its converged value",
+    )
     p.add_argument("overrides", nargs="*", help="the job's bevlab-train overrides")
     a = p.parse_args(argv)
-    ladder = Ladder.of(compose_train(a.overrides), records=a.records)
-    if not ladder.rungs:
-        raise SystemExit(f"no finished run of bevlab-train {' '.join(a.overrides)} at any budget")
+
+    def of(overrides: list[str]) -> Ladder:
+        found = Ladder.of(compose_train(overrides), records=a.records)
+        if not found.rungs:
+            raise SystemExit(f"no finished run of bevlab-train {' '.join(overrides)} at any budget")
+        return found
+
+    ladder = of(a.overrides)
     print("\n".join(ladder.lines()))
+    if a.reference is not None:
+        print("\n" + "\n".join(against(ladder, of(a.reference.split()))))
 
 
 if __name__ == "__main__":
