@@ -62,9 +62,9 @@ def refused(capsys, argv: list[str], pattern: str) -> str:
     return err
 
 
-def run_entry(entry: str, args: list[str], monkeypatch, capsys) -> tuple[int, str]:
+def run_entry(entry: str, args: list[str], monkeypatch, capsys) -> tuple[int, str, str]:
     """``bevlab-<entry> <args>`` in this process, as its console script calls it (its Hydra
-    main reads ``sys.argv``): the exit status and stderr. ``tests/test_packaging.py`` runs
+    main reads ``sys.argv``): the exit status, stderr and stdout. ``tests/test_packaging.py`` runs
     the installed scripts themselves."""
     import importlib
     import sys
@@ -78,4 +78,5 @@ def run_entry(entry: str, args: list[str], monkeypatch, capsys) -> tuple[int, st
         main()
     except SystemExit as e:
         code = e.code
-    return code, capsys.readouterr().err
+    captured = capsys.readouterr()
+    return code, captured.err, captured.out

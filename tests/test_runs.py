@@ -29,15 +29,24 @@ def test_a_run_made_by_bevlab_train_is_reused_by_the_report_and_rebuilt_from_its
 ):
     common = _common(tmp_path)
     rendbev = compose_train(["+experiment=nuscenes_rendbev", *common])
-    code, err = run_entry("train", ["+experiment=nuscenes_rendbev", *common], monkeypatch, capsys)
+    code, err, out = run_entry(
+        "train", ["+experiment=nuscenes_rendbev", *common], monkeypatch, capsys
+    )
     assert code == 0, err
+    # the run ends with its job's budget ladder: this one rung, no 2N run yet
+    steps = rendbev.trainer.max_steps
+    assert (
+        "Budget ladder of this job (python -m bevlab.report.ladder +experiment=nuscenes_rendbev"
+        in out
+    )
+    assert f"| {steps} | 1 |" in out and "| no 2N run |" in out
     pretrained = runs.Run.of(rendbev).path
     assert (pretrained / "metrics.json").is_file()
     # Table 3.1's RendBEV run is the pretraining stage of the fine-tuning recipe: one run
     recipe = compose_train(["+experiment=nuscenes_5pct", *common])
     assert shared_stage_dir(stage_config(recipe, recipe.stages.pretrain)) == pretrained
     ckpt_time = (pretrained / "checkpoints" / "last.ckpt").stat().st_mtime_ns
-    code, err = run_entry("train", ["+experiment=nuscenes_5pct", *common], monkeypatch, capsys)
+    code, err, _ = run_entry("train", ["+experiment=nuscenes_5pct", *common], monkeypatch, capsys)
     assert code == 0, err
     assert (pretrained / "checkpoints" / "last.ckpt").stat().st_mtime_ns == ckpt_time
     stages = runs.read_stages(runs.Run.of(recipe).path)

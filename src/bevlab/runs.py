@@ -34,6 +34,8 @@ from bevlab.run_lock import hold_run_dir, is_secondary_rank
 
 log = logging.getLogger(__name__)
 
+RECORDS = Path("reports") / "runs"  # the exported records, committed (relative to the checkout)
+
 RECORD_FILES = (
     "config.yaml",
     "metrics.json",
@@ -184,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bevlab.runs", description=main.__doc__)
     ap.add_argument("command", choices=["export"])
     ap.add_argument("runs", nargs="+", type=Path, help="run directories (<outputs>/runs/<key>)")
-    ap.add_argument("--to", type=Path, default=Path("reports/runs"), help="the records folder")
+    ap.add_argument("--to", type=Path, default=RECORDS, help="the records folder")
     args = ap.parse_args(argv)
     for path in args.runs:
         if not (path / "config.yaml").is_file():

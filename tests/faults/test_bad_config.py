@@ -156,7 +156,7 @@ def test_entry_points_say_it_in_one_line_and_exit_2(
 ):
     args = ["profile=smoke", f"paths.output_dir={tmp_path}/out",
             f"paths.cache_dir={tmp_path}/cache", *[o.format(tmp=tmp_path) for o in overrides]]  # fmt: skip
-    code, err = run_entry(entry, args, monkeypatch, capsys)
+    code, err, _ = run_entry(entry, args, monkeypatch, capsys)
     assert code == 2, err[-3000:]
     assert message.format(tmp=tmp_path) in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1, err

@@ -40,7 +40,7 @@ def test_a_full_disk_at_a_checkpoint_leaves_nothing_and_says_so_in_one_line(
     with small_disk(tmp_path / "out", "20m") as out:
         args = ["profile=smoke", "trainer.max_steps=2", f"paths.output_dir={out}",
                 f"paths.cache_dir={smoke_cache()}"]  # fmt: skip
-        code, err = run_entry("train", args, monkeypatch, capsys)
+        code, err, _ = run_entry("train", args, monkeypatch, capsys)
         assert code == 2, err[-3000:]
         (run,) = out.glob("runs/*")
         line = f"train: {run}/checkpoints: no space left on the device for last.ckpt (needs about "

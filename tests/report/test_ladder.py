@@ -164,3 +164,16 @@ def test_a_candidate_that_loses_the_sign_of_a_comparison_does_not_qualify(tmp_pa
     assert kept["baseline/IPM"][2] == "no"
     text = "\n".join(ladder.against(ladder.Ladder.of(cand), ladder.Ladder.of(ref)))
     assert "Qualifies (issue 38, item 4): no: at 100 steps it loses the sign" in text
+
+
+def test_a_run_ends_with_its_ladder_or_says_why_it_has_none(tmp_path):
+    cfg = _cfg(tmp_path)
+    _finish(cfg, 100, 0, [0.4, 0.5])
+    assert "| 100 | 1 | 45.00 |" in "\n".join(ladder.job_lines(cfg, records=None))
+    density = _cfg(tmp_path / "density")
+    run = runs.Run.of(density)
+    run.path.mkdir(parents=True)
+    (run.path / "metrics.json").write_text(json.dumps({"step": 100, "val/depth/abs_rel": 0.1}))
+    run.save_config()
+    (line,) = ladder.job_lines(density, records=None)
+    assert line.startswith("no budget ladder: ") and "no 'val' counts" in line

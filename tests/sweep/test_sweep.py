@@ -463,7 +463,8 @@ def test_a_trial_whose_run_is_an_exported_record_is_not_trained_again(tmp_path, 
     import optuna
 
     from bevlab import runs
-    from bevlab.sweep.trial import RECORDS, compose_train, train_trial
+    from bevlab.runs import RECORDS
+    from bevlab.sweep.trial import compose_train, train_trial
 
     monkeypatch.chdir(tmp_path)
     overrides = ["profile=smoke", "seed=3"]

@@ -14,6 +14,7 @@ from pathlib import Path
 import torch
 
 from bevlab.bench.steps import first_batch
+from bevlab.runs import RECORDS
 
 CANDIDATES = {  # name: training overrides on top of profile=quick (the default job)
     "reference": [],
@@ -64,7 +65,7 @@ def bench_networks(device: str, sync, rounds: int = 5) -> dict:
     return out
 
 
-def time_to_accuracy(records: Path = Path("reports/runs")) -> dict:
+def time_to_accuracy(records: Path = RECORDS) -> dict:
     """``tta/<candidate>/{steps,minutes,value,seeds}`` of each candidate's default-job
     ladder (converged value: its longest rung's whole-val mean, points), or
     ``tta/<candidate>/status`` saying why it is not measured."""

@@ -4,7 +4,9 @@
 Writes ``config.yaml``, ``metrics.json`` and ``checkpoints/`` into the run store's
 directory of the resolved config's run key (``bevlab.runs``: ``outputs/runs/<key>``), the
 one that the report and the sweeps use too: rerunning the same command resumes from
-``checkpoints/last.ckpt``, or reuses the finished run.
+``checkpoints/last.ckpt``, or reuses the finished run. Ends with the job's budget ladder
+(``bevlab.report.ladder``): the same job at other budgets and seeds in the run store and
+``reports/runs/``, converged or climbing, and its time to accuracy.
 """
 
 import sys
@@ -25,9 +27,13 @@ register_resolvers()
 @user_errors_in_one_line("train")
 def run(cfg: DictConfig) -> None:
     from bevlab.jobs import train
+    from bevlab.report.ladder import job_lines
 
     quiet_console()  # after Hydra's logging set-up
     train(cfg, Path(HydraConfig.get().runtime.output_dir))
+    overrides = " ".join(HydraConfig.get().overrides.task)
+    print(f"\nBudget ladder of this job (python -m bevlab.report.ladder {overrides}):")
+    print("\n".join(job_lines(cfg)))
 
 
 def main() -> None:

@@ -351,11 +351,21 @@ def _fmt(e: Estimate) -> str:
     return f"{e.point:+.2f} [{lo:+.2f}, {hi:+.2f}]"
 
 
+def job_lines(cfg: DictConfig, records: Path | None = runs.RECORDS) -> list[str]:
+    """A finished job's ladder (its run store and ``records``) for the end of its run, its
+    time to accuracy included (``Ladder.lines``); one line saying why for a job without a
+    ladder (a density field has no val counts)."""
+    try:
+        return Ladder.of(cfg, records=records).lines()
+    except ValueError as e:
+        return [f"no budget ladder: {e}"]
+
+
 def main(argv=None) -> None:
     from bevlab.sweep.trial import compose_train
 
     p = argparse.ArgumentParser(description="the budget ladder of a training job")
-    p.add_argument("--records", type=Path, default=Path("reports/runs"))
+    p.add_argument("--records", type=Path, default=runs.RECORDS)
     p.add_argument(
         "--reference",
         metavar="OVERRIDES",

@@ -4,15 +4,13 @@ trial's overrides (compose API), train and evaluate in the trial's run directory
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 
 import optuna
 
 from bevlab.config import compose_config
-from bevlab.runs import Run
+from bevlab.runs import RECORDS, Run
 
 log = logging.getLogger(__name__)
-RECORDS = Path("reports") / "runs"  # the report's exported records (relative to the checkout)
 
 
 def compose_train(overrides: list[str]):
