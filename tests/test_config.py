@@ -78,3 +78,47 @@ def test_compiled_loss_terms_are_the_same_run():
     assert all(t._compiled_call_impl is not None for t in compiled.loss_terms.values())
     assert all(t._compiled_call_impl is None for t in eager.loss_terms.values())
     assert list(compiled.state_dict()) == list(eager.state_dict())
+
+
+@pytest.mark.parametrize(
+    "recipe, changed",
+    [
+        ("warmup5", {"optim.scheduler.warmup_fraction": 0.05}),
+        ("clip5", {"trainer.gradient_clip_val": 5}),
+        ("lr4e-3", {"optim.optimizer.lr": 4e-3}),
+        (
+            "wsd",
+            {
+                "optim.scheduler._target_": "bevlab.lit.schedule.warmup_stable_decay",
+                "optim.scheduler.warmup_fraction": 0.05,
+                "optim.scheduler.decay_fraction": 0.2,
+            },
+        ),
+        (
+            "ema",
+            {
+                "callbacks.ema._target_": "lightning.pytorch.callbacks.EMAWeightAveraging",
+                "callbacks.ema.decay": 0.995,
+            },
+        ),
+    ],
+)
+def test_each_recipe_variant_changes_only_what_it_names(recipe, changed):
+    """conf/recipe (issue 38's recipe screening, sweep=quick_recipe): each variant differs
+    from the plain run in the keys it names alone, and `+recipe=plain` is the plain run."""
+    from bevlab.sweep.trial import compose_train
+
+    register_resolvers()
+    base = ["profile=smoke", "+net=c1x1_sum_ch32"]
+    plain = OmegaConf.to_container(compose_train(base), resolve=True)
+    varied = OmegaConf.to_container(compose_train([*base, f"+recipe={recipe}"]), resolve=True)
+    assert config_hash(compose_train([*base, "+recipe=plain"])) == config_hash(compose_train(base))
+
+    def flat(d, prefix=""):  # dotted keys of the leaves (an empty group has none)
+        out = {}
+        for k, v in d.items():
+            out |= flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v}
+        return out
+
+    a, b = flat(plain), flat(varied)
+    assert {k: b.get(k) for k in a.keys() | b.keys() if a.get(k) != b.get(k)} == changed
