@@ -92,13 +92,13 @@ def read_counts(path: Path) -> dict[str, dict]:
     return data
 
 
-def prefix_counts(path: Path, prefix: str) -> tuple[list[str], list[str], np.ndarray, int]:
+def prefix_counts(path: Path, prefix: str) -> tuple[list[str], list[str], np.ndarray, int] | None:
     """One prefix of a run's ``counts.json`` (``read_counts``): its class names, its
     sequence ids (sorted), their counts (n, 3, C) float64 in that order, and its number of
-    samples; ValueError naming the file when the run has no counts of ``prefix``."""
+    samples; None when the run has no counts of ``prefix``."""
     block = read_counts(path).get(prefix)
     if block is None:
-        raise ValueError(f"{path}: no '{prefix}' counts")
+        return None
     seqs = sorted(block["sequences"])
     counts = np.array([block["sequences"][q] for q in seqs], dtype=np.float64)
     return list(block["classes"]), seqs, counts, int(block.get("samples", 0))

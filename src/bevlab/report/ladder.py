@@ -120,7 +120,10 @@ def read_rung(
         if where is None:
             break
         path = where / "counts.json"
-        _, seqs, c, _ = prefix_counts(path, PREFIX)  # c: (n, 3, C)
+        found = prefix_counts(path, PREFIX)
+        if found is None:
+            raise ValueError(f"{path}: no '{PREFIX}' counts (needed by the ladder)")
+        _, seqs, c, _ = found  # c: (n, 3, C)
         if not seeds:
             sequences = seqs
             true_cells = c[:, 0].sum(0) + c[:, 2].sum(0)
@@ -128,7 +131,7 @@ def read_rung(
         elif seqs != sequences:
             raise ValueError(f"{path}: other val sequences than seed 0's")
         for prefix in (p for p in read_counts(path) if p.startswith("baseline/")):
-            _, base_seqs, base, _ = prefix_counts(path, prefix)
+            _, base_seqs, base, _ = prefix_counts(path, prefix) or ([], [], c[:0], 0)
             if base_seqs == sequences and base.shape == c.shape:
                 baselines.setdefault(prefix, []).append(base)
         seeds.append(seed)

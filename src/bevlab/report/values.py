@@ -133,7 +133,10 @@ def _column_counts(
     and the number of samples; ValueError when ``counts.json`` is missing the prefix, is
     bad (``read_counts``), or its IoU of a column disagrees with ``metrics.json``'s."""
     name = f"{job.run_dir.name}/counts.json"
-    classes, seqs, counts, samples = prefix_counts(job.run_dir / "counts.json", prefix)
+    found = prefix_counts(job.run_dir / "counts.json", prefix)
+    if found is None:
+        raise ValueError(f"no '{prefix}' in {name}")
+    classes, seqs, counts, samples = found
     missing = [c for _, c in table.columns if c not in classes]
     if missing:
         raise ValueError(f"{name}: '{prefix}' has no class '{missing[0]}'")
