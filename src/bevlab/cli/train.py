@@ -26,14 +26,17 @@ register_resolvers()
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train")
 @user_errors_in_one_line("train")
 def run(cfg: DictConfig) -> None:
+    from lightning.pytorch.utilities import rank_zero_only
+
     from bevlab.jobs import train
     from bevlab.report.ladder import job_lines
 
     quiet_console()  # after Hydra's logging set-up
     train(cfg, Path(HydraConfig.get().runtime.output_dir))
-    overrides = " ".join(HydraConfig.get().overrides.task)
-    print(f"\nBudget ladder of this job (python -m bevlab.report.ladder {overrides}):")
-    print("\n".join(job_lines(cfg)))
+    if rank_zero_only.rank == 0:  # the job's budget ladder, once (as its IoU summary)
+        overrides = " ".join(HydraConfig.get().overrides.task)
+        print(f"\nBudget ladder of this job (python -m bevlab.report.ladder {overrides}):")
+        print("\n".join(job_lines(cfg)))
 
 
 def main() -> None:
