@@ -92,11 +92,13 @@ def read_counts(path: Path) -> dict[str, dict]:
     return data
 
 
-def prefix_counts(path: Path, prefix: str) -> tuple[list[str], list[str], np.ndarray, int] | None:
-    """One prefix of a run's ``counts.json`` (``read_counts``): its class names, its
-    sequence ids (sorted), their counts (n, 3, C) float64 in that order, and its number of
-    samples; None when the run has no counts of ``prefix``."""
-    block = read_counts(path).get(prefix)
+def prefix_counts(
+    counts: dict[str, dict], prefix: str
+) -> tuple[list[str], list[str], np.ndarray, int] | None:
+    """One prefix of a run's read ``counts.json`` (``read_counts``' result): its class
+    names, its sequence ids (sorted), their counts (n, 3, C) float64 in that order, and its
+    number of samples; None when the run has no counts of ``prefix``."""
+    block = counts.get(prefix)
     if block is None:
         return None
     seqs = sorted(block["sequences"])

@@ -120,7 +120,8 @@ def read_rung(
         if where is None:
             break
         path = where / "counts.json"
-        found = prefix_counts(path, PREFIX)
+        data = read_counts(path)  # read once: the method's and the baselines' counts
+        found = prefix_counts(data, PREFIX)
         if found is None:
             raise ValueError(f"{path}: no '{PREFIX}' counts (needed by the ladder)")
         _, seqs, c, _ = found  # c: (n, 3, C)
@@ -130,10 +131,10 @@ def read_rung(
             scored = true_cells >= MIN_CELLS
         elif seqs != sequences:
             raise ValueError(f"{path}: other val sequences than seed 0's")
-        for prefix in (p for p in read_counts(path) if p.startswith("baseline/")):
-            _, base_seqs, base, _ = prefix_counts(path, prefix) or ([], [], c[:0], 0)
-            if base_seqs == sequences and base.shape == c.shape:
-                baselines.setdefault(prefix, []).append(base)
+        for prefix in (p for p in data if p.startswith("baseline/")):
+            base = prefix_counts(data, prefix)
+            if base is not None and base[1] == sequences and base[2].shape == c.shape:
+                baselines.setdefault(prefix, []).append(base[2])
         seeds.append(seed)
         miou.append(100 * float(iou(c.sum(0))[scored].mean()))
         minutes.append((run.metrics() or {}).get("curve/train_minutes"))
@@ -240,8 +241,7 @@ class Ladder:
             mins = "" if r.train_minutes is None else f"{r.train_minutes:.1f}"
             gain = ""
             if s is not None:
-                lo, hi = s.gain.interval()
-                gain = f"{s.gain.point:+.2f} [{lo:+.2f}, {hi:+.2f}] ({s.seeds} seeds)"
+                gain = f"{_fmt(s.gain)} ({s.seeds} seeds)"
             out.append(
                 f"| {r.steps} | {len(r.seeds)} | {r.mean:.2f} | {mins} | {gain} "
                 f"| {s.reason if s else 'no 2N run'} |"
@@ -290,10 +290,7 @@ def against(candidate: Ladder, reference: Ladder) -> list[str]:
     first = None
     for r in candidate.rungs:
         d, n, ok = reaches(r, value)
-        lo, hi = d.interval()
-        out.append(
-            f"| {r.steps} | {n} | {d.point:+.2f} [{lo:+.2f}, {hi:+.2f}] | {'yes' if ok else 'no'} |"
-        )
+        out.append(f"| {r.steps} | {n} | {_fmt(d)} | {'yes' if ok else 'no'} |")
         first = first or (r if ok else None)
     if first is None:
         out.append(

@@ -11,7 +11,7 @@ from importlib import resources
 
 import numpy as np
 
-from bevlab.metrics import prefix_counts
+from bevlab.metrics import prefix_counts, read_counts
 from bevlab.report.ladder import Ladder, Step
 from bevlab.report.matrix import Job, format_duration
 from bevlab.report.stats import (
@@ -133,7 +133,7 @@ def _column_counts(
     and the number of samples; ValueError when ``counts.json`` is missing the prefix, is
     bad (``read_counts``), or its IoU of a column disagrees with ``metrics.json``'s."""
     name = f"{job.run_dir.name}/counts.json"
-    found = prefix_counts(job.run_dir / "counts.json", prefix)
+    found = prefix_counts(read_counts(job.run_dir / "counts.json"), prefix)
     if found is None:
         raise ValueError(f"no '{prefix}' in {name}")
     classes, seqs, counts, samples = found
