@@ -515,31 +515,43 @@ def test_objects_target_compares_the_better_option_with_the_default_and_depth_un
 
 
 def test_the_matrix_prints_its_planned_time_before_it_starts(tmp_path):
-    """Steps of each run to do (a recipe's: its stages'), timed at the median s/step of the
-    finished runs."""
-    from omegaconf import OmegaConf
+    """Steps of each run to do (a recipe's: its stages'), each timed by the same job at
+    another budget or seed in the store or the records, the rest at the median s/step of
+    every timed run."""
+    store, records = tmp_path / "runs", tmp_path / "records"
 
-    from bevlab import runs
-
-    def job(name, cfg, metrics=None):
-        d = tmp_path / name
-        d.mkdir()
+    def job(cfg, metrics=None, where=store):
+        c = OmegaConf.create({"seed": 0, **cfg})
+        d = where / config_hash(c)
+        d.mkdir(parents=True)
         if metrics:
+            OmegaConf.save(c, d / "config.yaml")
             (d / "metrics.json").write_text(json.dumps(metrics))
-        c = OmegaConf.create(cfg)
-        return matrix.Job(Run(name), [], c, runs.Run(c, d))
+        return matrix.Job(Run(d.name), [], c, runs.Run(c, d, records))
 
-    plain = {"trainer": {"max_steps": 1000}}
-    recipe = {"trainer": {"max_steps": 500}, "stages": {"pretrain": {"mode": "rendbev"},
-              "finetune": {"mode": "finetune", "trainer.max_steps": 200}}}  # fmt: skip
-    done = [
-        job(f"done{i}", {"trainer": {"max_steps": 4}}, {"step": 4, "val/mIoU": 0.1, "time/step": s})
-        for i, s in enumerate((1.0, 2.0, 9.0))
-    ]
-    todo = [job("a", plain), job("b", recipe)]
+    def timed(s):
+        return {"step": 4, "val/mIoU": 0.1, "time/step": s}
+
+    plain = {"model": {"name": "a"}, "trainer": {"max_steps": 1000}}
+    recipe = {"model": {"name": "b"}, "trainer": {"max_steps": 500}, "stages": {
+              "pretrain": {"mode": "rendbev"}, "finetune": {"mode": "finetune",
+              "trainer.max_steps": 200}}}  # fmt: skip
+    todo = [job(plain), job(recipe)]
     assert [matrix.planned_steps(j) for j in todo] == [1000, 700]
-    line = matrix.planned_time(todo, done)
-    assert line == (
-        "planned: 2 runs, 1700 training steps; at 2.00 s a step (the median of 3 finished "
-        "runs) about 56m40s of training, evaluation not included"
+    assert matrix.planned_time(todo, {}) == (
+        "planned: 2 runs, 1700 training steps (no finished run to time a step by yet)"
+    )
+    # plain at another budget and seed; two other jobs' records; an untimed run; a bad one
+    job({"model": {"name": "a"}, "trainer": {"max_steps": 4}, "seed": 1}, timed(3.0))
+    job({"model": {"name": "c"}, "trainer": {"max_steps": 4}}, timed(1.0), where=records)
+    job({"model": {"name": "d"}, "trainer": {"max_steps": 4}}, timed(2.0), where=records)
+    job({"model": {"name": "e"}, "trainer": {"max_steps": 4}}, {"step": 4, "val/mIoU": 0.1})
+    (store / "broken").mkdir()
+    (store / "broken" / "config.yaml").write_text("- not a mapping\n")
+    times = matrix.step_times([store, records])
+    assert sorted(len(v) for v in times.values()) == [1, 1, 1]
+    assert matrix.planned_time(todo, times) == (
+        "planned: 2 runs, 1700 training steps: about 1h13m of training, evaluation not "
+        "included (1 of 2 runs timed by the same job at another budget or seed, the rest at "
+        "2.00 s a step, the median of 3 timed runs)"
     )

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import json
+import logging
 import os
 import signal
 import statistics
@@ -30,10 +31,12 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from bevlab import runs
+from bevlab.config import config_hash
 from bevlab.console import format_duration
 from bevlab.formats.files import atomic_write_bytes
 from bevlab.jobs import environment
 from bevlab.lifetime import die_with_parent
+from bevlab.report.ladder import at_budget
 from bevlab.report.tables import Run, Table, seeded
 from bevlab.run_lock import RunDirLocked, hold_run_dir
 from bevlab.sweep.trial import compose_train
@@ -44,6 +47,7 @@ PROFILES = ("smoke", "quick", "full")
 # so that the 33 runs fit 3 hours on a 2-core CPU (about 1.1 s per step at quick sizes);
 # a table may set its own quick length (``Table.quick_steps``: the motion study's 1000).
 MATRIX_OVERRIDES = {"smoke": (), "quick": ("trainer.max_steps=200",), "full": ()}
+log = logging.getLogger(__name__)
 NAMES = {"nuscenes": "nuScenes", "kitti360": "KITTI-360", "vssim": "VS-Sim"}
 
 
@@ -211,19 +215,54 @@ def planned_steps(job: Job) -> int:
     )
 
 
-def planned_time(todo: list[Job], finished: list[Job]) -> str:
-    """The matrix's plan before it starts: its runs and steps, and the training time at
-    the median seconds a step of the finished runs (``time/step`` of their metrics), or
-    without a time when none has finished."""
+def job_family(cfg: DictConfig) -> str:
+    """The run key of ``cfg`` with its budget and seed left out: the same job at another
+    ``trainer.max_steps`` or ``seed`` (``ladder.at_budget``), whose step time is this one's."""
+    return config_hash(at_budget(cfg, 0, 0))
+
+
+def step_times(folders: list[Path]) -> dict[str, list[float]]:
+    """Seconds a step (``time/step``) of every finished run in ``folders`` (run stores and
+    records folders: ``<folder>/<run key>/``), by ``job_family``; a run without a readable
+    config or a checked ``metrics.json`` with its step time is left out."""
+    times: dict[str, list[float]] = {}
+    seen: set[str] = set()
+    for folder in folders:
+        for config in sorted(folder.glob("*/config.yaml")):
+            if config.parent.name in seen:
+                continue  # a run both in the store and in the records
+            try:
+                run = runs.Run.at(config.parent)
+                metrics = run.metrics()
+            except (ValueError, OSError) as e:
+                log.debug("%s: not used to time a step (%s)", config.parent, e)
+                continue
+            if metrics and "time/step" in metrics:
+                seen.add(config.parent.name)
+                times.setdefault(job_family(run.cfg), []).append(float(metrics["time/step"]))
+    return times
+
+
+def planned_time(todo: list[Job], times: dict[str, list[float]]) -> str:
+    """The matrix's plan before it starts: its runs and steps, and their training time,
+    each run's steps at the median step time of the same job at other budgets or seeds
+    (``times``: ``step_times``), else at the median of every timed run; without a time
+    when no run is timed."""
     steps = sum(planned_steps(j) for j in todo)
-    per_step = [m["time/step"] for j in finished if (m := j.metrics()) and "time/step" in m]
     plan = f"planned: {len(todo)} runs, {steps} training steps"
-    if not per_step:
+    every = [s for family in times.values() for s in family]
+    if not every:
         return plan + " (no finished run to time a step by yet)"
-    s = statistics.median(per_step)
+    fallback = statistics.median(every)
+    seconds, matched = 0.0, 0
+    for j in todo:
+        own = times.get(job_family(j.cfg))
+        matched += own is not None
+        seconds += planned_steps(j) * (statistics.median(own) if own else fallback)
     return (
-        f"{plan}; at {s:.2f} s a step (the median of {len(per_step)} finished runs) about "
-        f"{format_duration(steps * s)} of training, evaluation not included"
+        f"{plan}: about {format_duration(seconds)} of training, evaluation not included "
+        f"({matched} of {len(todo)} runs timed by the same job at another budget or seed, "
+        f"the rest at {fallback:.2f} s a step, the median of {len(every)} timed runs)"
     )
 
 
@@ -245,7 +284,9 @@ def run_all(jobs: dict[Run, Job], train: bool = True, echo=print) -> dict[Run, s
             echo(f"[report] bad metrics, {'trained again' if train else 'not used'}: {problem}")
     echo(f"[report] {len(jobs)} runs: {len(jobs) - len(todo)} finished before, {len(todo)} to run")
     if todo:
-        echo(f"[report] {planned_time(todo, [j for j in jobs.values() if j not in todo])}")
+        folders = {j.stored.path.parent for j in todo} | {j.stored.records for j in todo}
+        times = step_times(sorted(f for f in folders if f is not None))
+        echo(f"[report] {planned_time(todo, times)}")
     spent: list[float] = []
     for i, job in enumerate(todo, 1):
         if not train:
