@@ -145,20 +145,21 @@ def read_rung(
     return Rung(steps, seeds, miou, minutes, counts, sequences, scored, every_seed)
 
 
+def _value(counts: list[np.ndarray], scored: np.ndarray, seqs, seeds) -> Estimate:
+    """Mean IoU (points) over the ``scored`` classes, mean over the seeds' per-sequence
+    ``counts`` (each (n, 3, C)), with its replicates under the draws ``seqs`` and
+    ``seeds``: two values under the same draws are paired."""
+    point = np.mean([100 * iou(c.sum(0))[scored].mean() for c in counts])
+    return Estimate(float(point), 100 * iou_replicates(counts, seqs, seeds)[:, scored].mean(1))
+
+
 def versus_baselines(r: Rung) -> dict[str, Estimate]:
     """The rung's method minus each of its baselines (points, its scored classes, mean over
     its seeds), paired: the same draws of val sequences and seeds for both."""
     seqs = sequence_draws(r.sequences)
     seeds = seed_draws(len(r.seeds), f"baselines|{r.steps}")
-
-    def value(counts: list[np.ndarray]) -> Estimate:
-        point = np.mean([100 * iou(c.sum(0))[r.scored].mean() for c in counts])
-        return Estimate(
-            float(point), 100 * iou_replicates(counts, seqs, seeds)[:, r.scored].mean(1)
-        )
-
-    mine = value(r.counts)
-    return {k: mine - value(v) for k, v in sorted(r.baselines.items())}
+    mine = _value(r.counts, r.scored, seqs, seeds)
+    return {k: mine - _value(v, r.scored, seqs, seeds) for k, v in sorted(r.baselines.items())}
 
 
 def difference(a: Rung, b: Rung, key: str) -> tuple[Estimate, int]:
@@ -172,14 +173,9 @@ def difference(a: Rung, b: Rung, key: str) -> tuple[Estimate, int]:
             f"ladder: the runs at {a.steps} and {b.steps} steps were evaluated on "
             "other val sequences or classes; they cannot be compared"
         )
-    seqs = sequence_draws(a.sequences)
-    seeds = seed_draws(n, key)
-
-    def reps(r: Rung) -> np.ndarray:
-        return 100 * iou_replicates(r.counts[:n], seqs, seeds)[:, a.scored].mean(1)
-
-    point = float(np.mean(b.miou[:n]) - np.mean(a.miou[:n]))
-    return Estimate(point, reps(b) - reps(a)), n
+    seqs, seeds = sequence_draws(a.sequences), seed_draws(n, key)
+    mine, theirs = (_value(r.counts[:n], a.scored, seqs, seeds) for r in (b, a))
+    return mine - theirs, n
 
 
 def compare(lower: Rung, upper: Rung) -> Step:
