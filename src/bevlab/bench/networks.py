@@ -21,6 +21,9 @@ CANDIDATES = {  # name: training overrides on top of profile=quick (the default 
     "c1x1": ["+net=c1x1"],
     "c1x1_c3x3": ["+net=c1x1_c3x3"],
     "c1x1_sum_ch32": ["+net=c1x1_sum_ch32"],
+    # not a candidate: the network of most of the quick matrix's runs (100 of 116), timed
+    # on the same batch for the matrix's plan
+    "skyeye": ["model=skyeye"],
 }
 
 

@@ -102,10 +102,12 @@ def model_table(res: dict) -> list[str]:
 
 
 def network_table(res: dict) -> list[str]:
-    """The quick profile's candidate networks (``conf/net``): FLOPs, parameters, step time."""
+    """The quick profile's candidate networks (``conf/net``) and SkyEye (the quick matrix's
+    most common network): FLOPs, parameters, step time."""
     lines = [
         "",
-        f"Candidate quick networks: one training step of the default job (batch "
+        f"Candidate quick networks, and SkyEye (`model=skyeye`, not a candidate: most of the "
+        f"quick matrix's runs): one training step of the default job (batch "
         f"{res['net/batch_size']}, {res['net/threads']} threads, one cached batch, medians).",
         "",
         "| network | overrides | forward + backward (GFLOP) | params (M) | step (s) | step / reference | time to accuracy |",
