@@ -49,6 +49,6 @@ def test_time_to_accuracy_reads_the_candidates_ladders_in_the_store(tmp_path, mo
     res = time_to_accuracy(tmp_path / "no-records")
     assert (res["tta/reference/steps"], res["tta/reference/minutes"]) == (500, 9.5)
     assert res["tta/reference/seeds"] == 2
-    assert res["tta/c1x1/status"] == "no converged budget yet (trained: 500 (1 seeds))"
+    assert res["tta/c1x1/status"] == "no converged budget yet (trained: 500 (1 seed))"
     assert res["tta/c1x1_sum_ch32/status"] == "not trained"
     assert "500 steps, 9.5 training min (within 0.5 of 40.1; 2 seeds)" in headline(res)[0]

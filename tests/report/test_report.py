@@ -516,8 +516,8 @@ def test_objects_target_compares_the_better_option_with_the_default_and_depth_un
 
 def test_the_matrix_prints_its_planned_time_before_it_starts(tmp_path):
     """Steps of each run to do (a recipe's: its stages'), each timed by the same job at
-    another budget or seed in the store or the records, the rest at the median s/step of
-    every timed run."""
+    another budget or seed in the store or the records, else by the same network on the
+    same data in another mode, the rest at the median s/step of every timed run."""
     store, records = tmp_path / "runs", tmp_path / "records"
 
     def job(cfg, metrics=None, where=store):
@@ -536,22 +536,24 @@ def test_the_matrix_prints_its_planned_time_before_it_starts(tmp_path):
     recipe = {"model": {"name": "b"}, "trainer": {"max_steps": 500}, "stages": {
               "pretrain": {"mode": "rendbev"}, "finetune": {"mode": "finetune",
               "trainer.max_steps": 200}}}  # fmt: skip
-    todo = [job(plain), job(recipe)]
-    assert [matrix.planned_steps(j) for j in todo] == [1000, 700]
-    assert matrix.planned_time(todo, {}) == (
-        "planned: 2 runs, 1700 training steps (no finished run to time a step by yet)"
+    todo = [job(plain), job(recipe), job({"model": {"name": "g"}, "trainer": {"max_steps": 100}})]
+    assert [matrix.planned_steps(j) for j in todo] == [1000, 700, 100]
+    assert matrix.planned_time(todo, matrix.StepTimes()) == (
+        "planned: 3 runs, 1800 training steps (no finished run to time a step by yet)"
     )
-    # plain at another budget and seed; two other jobs' records; an untimed run; a bad one
+    # plain at another budget and seed; the recipe's network supervised; two other jobs'
+    # records; an untimed run; a bad one
     job({"model": {"name": "a"}, "trainer": {"max_steps": 4}, "seed": 1}, timed(3.0))
+    job({"model": {"name": "b"}, "mode": "supervised", "trainer": {"max_steps": 4}}, timed(4.0))
     job({"model": {"name": "c"}, "trainer": {"max_steps": 4}}, timed(1.0), where=records)
     job({"model": {"name": "d"}, "trainer": {"max_steps": 4}}, timed(2.0), where=records)
     job({"model": {"name": "e"}, "trainer": {"max_steps": 4}}, {"step": 4, "val/mIoU": 0.1})
     (store / "broken").mkdir()
     (store / "broken" / "config.yaml").write_text("- not a mapping\n")
     times = matrix.step_times([store, records])
-    assert sorted(len(v) for v in times.values()) == [1, 1, 1]
-    assert matrix.planned_time(todo, times) == (
-        "planned: 2 runs, 1700 training steps: about 1h13m of training, evaluation not "
-        "included (1 of 2 runs timed by the same job at another budget or seed, the rest at "
-        "2.00 s a step, the median of 3 timed runs)"
+    assert sorted(times.every()) == [1.0, 2.0, 3.0, 4.0]
+    assert matrix.planned_time(todo, times) == (  # 1000 x 3.0 + 700 x 4.0 + 100 x 2.5 s
+        "planned: 3 runs, 1800 training steps: about 1h40m of training, evaluation not "
+        "included (1 of 3 runs timed by the same job at another budget or seed, 1 by the "
+        "same network on the same data, the rest at 2.50 s a step, the median of 4 timed runs)"
     )

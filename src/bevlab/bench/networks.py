@@ -80,7 +80,10 @@ def time_to_accuracy(records: Path = RECORDS) -> dict:
         ladder = Ladder.of(compose_train(["profile=quick", *overrides]), records=records)
         tta = ladder.time_to_accuracy()
         if tta is None:
-            trained = ", ".join(f"{r.steps} ({len(r.seeds)} seeds)" for r in ladder.rungs)
+            trained = ", ".join(
+                f"{r.steps} ({len(r.seeds)} seed{'s' if len(r.seeds) > 1 else ''})"
+                for r in ladder.rungs
+            )
             out[f"tta/{name}/status"] = (
                 f"no converged budget yet (trained: {trained})" if trained else "not trained"
             )

@@ -31,7 +31,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from bevlab import runs
-from bevlab.config import config_hash
+from bevlab.config import config_hash, result_defining, short_hash
 from bevlab.console import format_duration
 from bevlab.formats.files import atomic_write_bytes
 from bevlab.jobs import environment
@@ -221,11 +221,39 @@ def job_family(cfg: DictConfig) -> str:
     return config_hash(at_budget(cfg, 0, 0))
 
 
-def step_times(folders: list[Path]) -> dict[str, list[float]]:
-    """Seconds a step (``time/step``) of every finished run in ``folders`` (run stores and
-    records folders: ``<folder>/<run key>/``), by ``job_family``; a run without a readable
-    config or a checked ``metrics.json`` with its step time is left out."""
-    times: dict[str, list[float]] = {}
+# what a training step's cost depends on besides its mode and recipe
+NETWORK_KEYS = ("model", "net", "dataset", "data")
+
+
+def network_family(cfg: DictConfig) -> str:
+    """The hash of ``cfg``'s network and data (``NETWORK_KEYS``), whatever it trains them
+    for: the same network on the same data in another mode or recipe, whose step time is
+    this one's give or take its rendering."""
+    d = result_defining(cfg)
+    return short_hash(json.dumps({k: d.get(k) for k in NETWORK_KEYS}, sort_keys=True, default=str))
+
+
+@dataclass
+class StepTimes:
+    """Seconds a step (``time/step``) of finished runs, by ``job_family`` and by
+    ``network_family``."""
+
+    by_job: dict[str, list[float]] = field(default_factory=dict)
+    by_network: dict[str, list[float]] = field(default_factory=dict)
+
+    def add(self, cfg: DictConfig, seconds: float) -> None:
+        self.by_job.setdefault(job_family(cfg), []).append(seconds)
+        self.by_network.setdefault(network_family(cfg), []).append(seconds)
+
+    def every(self) -> list[float]:
+        return [s for family in self.by_job.values() for s in family]
+
+
+def step_times(folders: list[Path]) -> StepTimes:
+    """The step times of every finished run in ``folders`` (run stores and records
+    folders: ``<folder>/<run key>/``); a run without a readable config or a checked
+    ``metrics.json`` with its step time is left out."""
+    times = StepTimes()
     seen: set[str] = set()
     for folder in folders:
         for config in sorted(folder.glob("*/config.yaml")):
@@ -239,30 +267,33 @@ def step_times(folders: list[Path]) -> dict[str, list[float]]:
                 continue
             if metrics and "time/step" in metrics:
                 seen.add(config.parent.name)
-                times.setdefault(job_family(run.cfg), []).append(float(metrics["time/step"]))
+                times.add(run.cfg, float(metrics["time/step"]))
     return times
 
 
-def planned_time(todo: list[Job], times: dict[str, list[float]]) -> str:
+def planned_time(todo: list[Job], times: StepTimes) -> str:
     """The matrix's plan before it starts: its runs and steps, and their training time,
-    each run's steps at the median step time of the same job at other budgets or seeds
-    (``times``: ``step_times``), else at the median of every timed run; without a time
-    when no run is timed."""
+    each run's steps at the median step time of the same job at other budgets or seeds,
+    else of the same network on the same data (another mode or recipe), else of every
+    timed run; without a time when no run is timed."""
     steps = sum(planned_steps(j) for j in todo)
     plan = f"planned: {len(todo)} runs, {steps} training steps"
-    every = [s for family in times.values() for s in family]
+    every = times.every()
     if not every:
         return plan + " (no finished run to time a step by yet)"
     fallback = statistics.median(every)
-    seconds, matched = 0.0, 0
+    seconds, same_job, same_network = 0.0, 0, 0
     for j in todo:
-        own = times.get(job_family(j.cfg))
-        matched += own is not None
-        seconds += planned_steps(j) * (statistics.median(own) if own else fallback)
+        own = times.by_job.get(job_family(j.cfg))
+        network = times.by_network.get(network_family(j.cfg))
+        same_job += own is not None
+        same_network += own is None and network is not None
+        seconds += planned_steps(j) * statistics.median(own or network or [fallback])
     return (
         f"{plan}: about {format_duration(seconds)} of training, evaluation not included "
-        f"({matched} of {len(todo)} runs timed by the same job at another budget or seed, "
-        f"the rest at {fallback:.2f} s a step, the median of {len(every)} timed runs)"
+        f"({same_job} of {len(todo)} runs timed by the same job at another budget or seed, "
+        f"{same_network} by the same network on the same data, the rest at {fallback:.2f} s "
+        f"a step, the median of {len(every)} timed runs)"
     )
 
 
