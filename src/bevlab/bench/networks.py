@@ -72,7 +72,7 @@ def time_to_accuracy(records: Path = RECORDS) -> dict:
     """``tta/<candidate>/{steps,minutes,value,seeds}`` of each candidate's default-job
     ladder (converged value: its longest rung's whole-val mean, points), or
     ``tta/<candidate>/status`` saying why it is not measured."""
-    from bevlab.report.ladder import Ladder
+    from bevlab.report.ladder import Ladder, n_seeds
     from bevlab.sweep.trial import compose_train
 
     out: dict = {}
@@ -80,10 +80,7 @@ def time_to_accuracy(records: Path = RECORDS) -> dict:
         ladder = Ladder.of(compose_train(["profile=quick", *overrides]), records=records)
         tta = ladder.time_to_accuracy()
         if tta is None:
-            trained = ", ".join(
-                f"{r.steps} ({len(r.seeds)} seed{'s' if len(r.seeds) > 1 else ''})"
-                for r in ladder.rungs
-            )
+            trained = ", ".join(f"{r.steps} ({n_seeds(len(r.seeds))})" for r in ladder.rungs)
             out[f"tta/{name}/status"] = (
                 f"no converged budget yet (trained: {trained})" if trained else "not trained"
             )

@@ -237,7 +237,7 @@ class Ladder:
             mins = "" if r.train_minutes is None else f"{r.train_minutes:.1f}"
             gain = ""
             if s is not None:
-                gain = f"{_fmt(s.gain)} ({s.seeds} seeds)"
+                gain = f"{_fmt(s.gain)} ({n_seeds(s.seeds)})"
             out.append(
                 f"| {r.steps} | {len(r.seeds)} | {r.mean:.2f} | {mins} | {gain} "
                 f"| {s.reason if s else 'no 2N run'} |"
@@ -278,7 +278,7 @@ def against(candidate: Ladder, reference: Ladder) -> list[str]:
         else f"its longest rung ({value.steps} steps; the reference has no converged budget yet)"
     )
     out = [
-        f"Against the reference: {status}, {value.mean:.2f} on {len(value.seeds)} seeds.",
+        f"Against the reference: {status}, {value.mean:.2f} on {n_seeds(len(value.seeds))}.",
         "",
         "| steps | seeds | minus the reference [90 %] | reaches it |",
         "|---|---|---|---|",
@@ -340,6 +340,11 @@ def signs_kept(candidate: Rung, reference: Rung) -> dict[str, tuple[Estimate, Es
         )
         out[name] = (theirs[name], ours[name], ok)
     return out
+
+
+def n_seeds(n: int) -> str:
+    """``1 seed``, ``2 seeds``."""
+    return f"{n} seed{'s' if n != 1 else ''}"
 
 
 def _fmt(e: Estimate) -> str:
