@@ -285,9 +285,9 @@ def planned_time(todo: list[Job], times: StepTimes) -> str:
     seconds, same_job, same_network = 0.0, 0, 0
     for j in todo:
         own = times.by_job.get(job_family(j.cfg))
-        network = times.by_network.get(network_family(j.cfg))
+        network = None if own else times.by_network.get(network_family(j.cfg))
         same_job += own is not None
-        same_network += own is None and network is not None
+        same_network += network is not None
         seconds += planned_steps(j) * statistics.median(own or network or [fallback])
     return (
         f"{plan}: about {format_duration(seconds)} of training, evaluation not included "
