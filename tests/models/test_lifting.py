@@ -174,3 +174,23 @@ def test_skyeye_lifting_on_coarser_voxels_upsamples_to_the_grid():
     assert out.shape == (1, 4, 16, 16)
     with pytest.raises(ValueError, match="voxel_resolution=1.5: the BEV grid"):
         DepthWeightedLifting(grid, 8, voxel_resolution=1.5)
+
+
+def test_skyeye_3d_convolutions_run_channels_last_and_return_nchw():
+    """The volume and the 3D convolutions' weights are channels-last (oneDNN's fast layout
+    for few channels) and compute what NCDHW does; the BEV map leaves contiguous (NCHW),
+    the layout the 2D decoder is fastest in."""
+    grid = BEVGrid(x=(0.0, 8.0), y=(4.0, -4.0), resolution=0.5)
+    torch.manual_seed(0)
+    lift = DepthWeightedLifting(grid, 8, channels=4, z_bins=2).eval()
+    conv = lift.refine[0][0]
+    assert conv.weight.is_contiguous(memory_format=torch.channels_last_3d)
+    K = intrinsics_from_hfov(90.0, 32, 16)[None]
+    T = CameraMount(height=1.5).T_bev_cam()[None]
+    feats = torch.rand(1, 8, 4, 8)
+    assert lift(feats, K, T, (16, 32)).is_contiguous()
+    vol = lift.sample(lift.reduce(feats), lift.depth_distribution(feats), K, T, (16, 32))
+    channels_last = conv(vol.contiguous(memory_format=torch.channels_last_3d))
+    ncdhw = torch.nn.functional.conv3d(vol.contiguous(), conv.weight.contiguous(), padding=1)
+    assert channels_last.abs().max() > 0
+    assert torch.allclose(channels_last, ncdhw, atol=1e-5)

@@ -12,6 +12,10 @@ grid's resolution, rounded), upsampled bilinearly -> (B, channels, Hb, Wb): SkyE
 its voxel grid at 1/8 of its BEV resolution (0.595 m voxels for 25/336 m cells), which at
 KITTI-360's 704 x 768 grid is what makes its 3D convolutions fit (s = 1 there needed more
 than 23 GB at batch 1 on the CPU). Plain BatchNorm replaces SkyEye's InPlaceABN (CUDA-only).
+The 3D convolutions run channels-last (``torch.channels_last_3d``, weights and volume): the
+same arithmetic, and oneDNN's NCDHW kernels for 16 channels took about 1.7x as long
+(docs/performance.md); the averaged BEV map is returned contiguous (NCHW), the layout the
+2D decoder runs fastest in.
 The depth distribution is learned only through the BEV output (implicit, as in SkyEye).
 """
 
@@ -69,7 +73,8 @@ class DepthWeightedLifting(nn.Module):
         self.depth_head = nn.Sequential(
             *conv_bn_relu(in_channels, in_channels), nn.Conv2d(in_channels, depth_bins, 1)
         )
-        self.refine = nn.Sequential(*(conv3d_bn_relu(channels) for _ in range(conv3d_layers)))
+        layers = [conv3d_bn_relu(channels) for _ in range(conv3d_layers)]
+        self.refine = nn.Sequential(*layers).to(memory_format=torch.channels_last_3d)
         self.out_channels = channels
         self.register_buffer("voxels", voxel_centres(grid, z_bins).reshape(-1, 3), persistent=False)
 
@@ -93,7 +98,8 @@ class DepthWeightedLifting(nn.Module):
         vol = self.sample(
             self.reduce(feats), self.depth_distribution(feats), K, T_bev_cam, image_hw
         )
-        bev = self.refine(vol).mean(2)
+        vol = vol.contiguous(memory_format=torch.channels_last_3d)
+        bev = self.refine(vol).mean(2).contiguous()
         if bev.shape[-2:] != self.out_hw:
             bev = F.interpolate(bev, size=self.out_hw, mode="bilinear", align_corners=False)
         return bev
