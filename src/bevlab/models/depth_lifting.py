@@ -13,7 +13,7 @@ its voxel grid at 1/8 of its BEV resolution (0.595 m voxels for 25/336 m cells),
 KITTI-360's 704 x 768 grid is what makes its 3D convolutions fit (s = 1 there needed more
 than 23 GB at batch 1 on the CPU). Plain BatchNorm replaces SkyEye's InPlaceABN (CUDA-only).
 The 3D convolutions run channels-last (``torch.channels_last_3d``, weights and volume): the
-same arithmetic, and oneDNN's NCDHW kernels for 16 channels took about 1.7x as long
+same arithmetic, and the 3D block in NCDHW took about 1.7x as long for 16 channels
 (docs/performance.md); the averaged BEV map is returned contiguous (NCHW), the layout the
 2D decoder runs fastest in.
 The depth distribution is learned only through the BEV output (implicit, as in SkyEye).
