@@ -95,6 +95,14 @@ def test_compiled_loss_terms_are_the_same_run():
             },
         ),
         (
+            "wsd_steps",
+            {
+                "optim.scheduler._target_": "bevlab.lit.schedule.warmup_stable_decay",
+                "optim.scheduler.warmup_steps": 50,
+                "optim.scheduler.decay_fraction": 0.2,
+            },
+        ),
+        (
             "ema",
             {
                 "callbacks.ema._target_": "lightning.pytorch.callbacks.EMAWeightAveraging",

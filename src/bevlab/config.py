@@ -14,7 +14,8 @@ from omegaconf import DictConfig, OmegaConf
 CONF_DIR = Path(__file__).resolve().parent / "conf"
 
 # keys that may differ between a run and its resumption (they do not change results;
-# a compiled forward or loss computes what the eager one does, up to float rounding), and
+# a compiled forward or loss computes what the eager one does, up to float rounding;
+# trainer.branches only adds the checkpoints shorter budgets branch from), and
 # the names of the experiment and of the Hydra task: two experiments that compute the same
 # are one run
 VOLATILE = (
@@ -27,6 +28,7 @@ VOLATILE = (
     "model.compile",
     "loss.compile",
     "trainer.keep_freed_memory",
+    "trainer.branches",
 )
 
 

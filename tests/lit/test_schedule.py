@@ -42,3 +42,14 @@ def test_impossible_fractions_are_refused_by_name(warm, decay):
     opt = torch.optim.SGD([torch.nn.Parameter(torch.zeros(1))], lr=1.0)
     with pytest.raises(ValueError, match="optim.scheduler"):
         warmup_stable_decay(opt, 100, warmup_fraction=warm, decay_fraction=decay)
+
+
+def test_a_warmup_in_steps_makes_every_budget_one_run_until_its_cool_down():
+    runs = {n: _rates(warmup_stable_decay, n, warmup_steps=5) for n in (100, 200, 400)}
+    assert runs[400][:80] == runs[200][:80] == runs[100][:80]
+    assert runs[400][:160] == runs[200][:160]
+    assert runs[100][2] < 1.0 and runs[100][5] == 1.0 and runs[100][100] == 0.0
+    with pytest.raises(ValueError, match="optim.scheduler.warmup_steps: expected 1 .. 80"):
+        warmup_stable_decay(
+            torch.optim.SGD([torch.nn.Parameter(torch.zeros(1))], lr=1.0), 100, warmup_steps=90
+        )

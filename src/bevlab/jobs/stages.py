@@ -1,7 +1,8 @@
 """Jobs and recipes: ``train`` runs one job, or a recipe's ``stages`` one after the other
 (e.g. a density field, RendBEV pretraining, then fine-tuning); the stages recipes share
 (pretraining, a density field) are runs of the run store (``bevlab.runs``) under their
-own key, so every recipe whose stage computes the same reuses them."""
+own key, so every recipe whose stage computes the same reuses them; after a job, the
+runs of the shorter budgets its ``trainer.branches`` names (``bevlab.jobs.branches``)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from bevlab.config import config_hash
+from bevlab.jobs.branches import branch_config, branch_steps, seed_branch
 from bevlab.jobs.checks import check_job
 from bevlab.jobs.fit import train_stage
 from bevlab.jobs.job import build_job
@@ -32,7 +34,7 @@ def train(cfg: DictConfig, run_dir: Path | None = None, callbacks: list | None =
     same directory fails at once), a directory that holds another configuration is refused,
     a run that finished there (its ``metrics.json`` checked at its last step) is reused, an
     unfinished one resumes. ``callbacks`` (e.g. a pruning callback) join the trainer of the
-    job, or of the last stage."""
+    job, or of the last stage. Then the branches of ``trainer.branches`` (``train_branches``)."""
     run = Run.of(cfg) if run_dir is None else Run(cfg, Path(run_dir))
     job = None if cfg.get("stages") else check_job(cfg)
     for overrides in (cfg.get("stages") or {}).values():
@@ -42,12 +44,30 @@ def train(cfg: DictConfig, run_dir: Path | None = None, callbacks: list | None =
         problem = run.problem()
         if problem is None:
             log.info("%s: finished before; its result is reused", run.path)
-            return read_metrics(run.path / "metrics.json")
-        if problem != "missing":
-            log.warning("%s: training again (it resumes from its last checkpoint)", problem)
-        if job is not None:
-            return train_stage(job, run.path, callbacks)
-        return train_recipe(cfg, run.path, callbacks)
+            metrics = read_metrics(run.path / "metrics.json")
+        else:
+            if problem != "missing":
+                log.warning("%s: training again (it resumes from its last checkpoint)", problem)
+            if job is not None:
+                metrics = train_stage(job, run.path, callbacks)
+            else:
+                metrics = train_recipe(cfg, run.path, callbacks)
+    train_branches(cfg, run.path)
+    return metrics
+
+
+def train_branches(cfg: DictConfig, stem_dir: Path) -> None:
+    """Each budget of ``trainer.branches`` trained as its own run of the store, resumed from
+    the stem's checkpoint at its cool-down start (``bevlab.jobs.branches``); a finished
+    branch is reused."""
+    for budget in branch_steps(cfg):
+        branch = Run.of(branch_config(cfg, budget))
+        if branch.problem() is None:
+            log.info("%s: the %d-step branch finished before", branch.path, budget)
+            continue
+        if seed_branch(stem_dir, budget, branch):
+            log.info("%s: the %d-step branch resumes from the stem", branch.path, budget)
+        train(branch.cfg)
 
 
 def train_recipe(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:

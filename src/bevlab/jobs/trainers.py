@@ -19,6 +19,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from bevlab.allocator import keep_freed_memory
+from bevlab.jobs.branches import BranchCheckpoints, branch_steps
 from bevlab.lit.callbacks import StepTimer, StopOnSigterm, Visualiser
 from bevlab.lit.checkpointing import AtomicCheckpointIO, LastCheckpoint, SaveOnInterrupt
 from bevlab.lit.curve import LearningCurve
@@ -33,6 +34,7 @@ BEVLAB_KEYS = {
     "vis_every": "steps between the visualiser's figures",
     "curve_every": "steps between learning-curve validations",
     "on_nonfinite": "stop | skip a batch with a non-finite loss",
+    "branches": "shorter budgets whose runs branch off this one (bevlab.jobs.branches)",
 }
 # Trainer arguments bevlab sets from its own keys or the run directory
 OWNED = {
@@ -95,6 +97,7 @@ class Trainers:
     hparams: dict
     bev: bool
     curve_samples: int | None  # None: the whole val split
+    branches: dict[int, int]  # budget -> the step its branch starts from (jobs.branches)
 
     @classmethod
     def of(cls, cfg: DictConfig, mode: str) -> Trainers:
@@ -109,6 +112,7 @@ class Trainers:
             hparams=hparams,
             bev=mode != "density",
             curve_samples=cfg.data.get("curve_samples"),
+            branches=branch_steps(cfg),
         )
 
     @property
@@ -159,7 +163,8 @@ class Trainers:
         ends and on SIGTERM / Ctrl-C; the step timer, the visualiser (BEV jobs), a progress
         bar (on a terminal; log lines of ``LogProgress`` otherwise), the configured loggers
         and callbacks and ``callbacks`` (e.g. a sweep's pruning); with a ``curve``,
-        validation (of the datamodule's ``curve_set``) every ``curve.every`` steps."""
+        validation (of the datamodule's ``curve_set``) every ``curve.every`` steps; with
+        ``trainer.branches``, the branches' starting checkpoints (``BranchCheckpoints``)."""
         last = run_dir / "checkpoints" / "last.ckpt"
         progress = bool(self.trainer.progress_bar)
         bar = progress and terminal()
@@ -170,6 +175,7 @@ class Trainers:
             *(instantiate(n) for n in (self.callbacks or {}).values() if n is not None),
             *(callbacks or []),
             *([curve] if curve else []),
+            *([BranchCheckpoints(last.parent, self.branches)] if self.branches else []),
         ]
         if self.bev:  # the visualiser draws BEV predictions
             everything.append(Visualiser(str(run_dir), self.trainer.get("vis_every", 0)))

@@ -39,28 +39,43 @@ def warmup_cosine(
     return torch.optim.lr_scheduler.LambdaLR(optimizer, one_cycle)
 
 
+def cooldown_start(total_steps: int, decay_fraction: float) -> int:
+    """The step where a ``total_steps`` warm-up / stable / cool-down run starts cooling
+    down: ``total_steps`` minus ``decay_fraction`` of it (at least one step)."""
+    total = max(2, total_steps)
+    return total - max(1, int(decay_fraction * total))
+
+
 def warmup_stable_decay(
     optimizer: torch.optim.Optimizer,
     total_steps: int,
     warmup_fraction: float = 0.05,
     decay_fraction: float = 0.2,
+    warmup_steps: int | None = None,
 ) -> torch.optim.lr_scheduler.LambdaLR:
-    """Linear warm-up from 4 % over ``warmup_fraction`` of ``total_steps``, the peak rate
-    until the last ``decay_fraction`` of the steps, then a (1 - sqrt) cool-down to 0 at
-    ``total_steps`` (Hägele et al. 2024: a 20 % cool-down of this shape matched a cosine
-    schedule of the same length; until its cool-down a run is the same at every budget).
+    """Linear warm-up from 4 % over ``warmup_fraction`` of ``total_steps`` (or over
+    ``warmup_steps`` steps, whatever the budget, when set), the peak rate until the last
+    ``decay_fraction`` of the steps (``cooldown_start``), then a (1 - sqrt) cool-down to 0
+    at ``total_steps`` (Hägele et al. 2024: a 20 % cool-down of this shape matched a cosine
+    schedule of the same length). With ``warmup_steps`` a run is the same at every budget
+    until its cool-down: where shorter budgets branch off (``bevlab.jobs.branches``).
 
     ``optim.scheduler._target_=bevlab.lit.schedule.warmup_stable_decay`` (and
-    ``+optim.scheduler.decay_fraction=...``)."""
+    ``+optim.scheduler.decay_fraction=...``), or ``+recipe=wsd`` / ``+recipe=wsd_steps``."""
     if not 0 <= warmup_fraction < 1 or not 0 < decay_fraction <= 1 - warmup_fraction:
         raise ValueError(
             "optim.scheduler: expected 0 <= warmup_fraction < 1 and 0 < decay_fraction <= "
             f"1 - warmup_fraction, got {warmup_fraction} and {decay_fraction}"
         )
     total = max(2, total_steps)
-    warm = max(1, int(warmup_fraction * total))
-    decay = max(1, int(decay_fraction * total))
-    start = total - decay
+    start = cooldown_start(total, decay_fraction)
+    warm = max(1, int(warmup_fraction * total)) if warmup_steps is None else int(warmup_steps)
+    if warmup_steps is not None and not 0 < warm <= start:
+        raise ValueError(
+            f"optim.scheduler.warmup_steps: expected 1 .. {start} (the cool-down of a "
+            f"{total}-step run starts at step {start}), got {warmup_steps}"
+        )
+    decay = total - start
 
     def wsd(step: int) -> float:
         if step < warm:

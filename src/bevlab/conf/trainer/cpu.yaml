@@ -11,3 +11,4 @@ vis_every: 100
 curve_every: 50         # learning curve: val mIoU of data.curve_samples val samples every n steps (sweeps prune on it); 0: none
 strategy: auto
 on_nonfinite: stop       # stop | skip (skip the batch, count it in metrics.json)
+branches: []             # shorter budgets whose runs branch off this one's cool-downs (bevlab.jobs.branches; +recipe=wsd_steps)

@@ -11,3 +11,4 @@ vis_every: 1000
 curve_every: 1000        # learning curve: val mIoU every n steps (bevlab.lit.curve); 0: none
 strategy: auto
 on_nonfinite: stop       # stop | skip (skip the batch, count it in metrics.json)
+branches: []             # shorter budgets whose runs branch off this one's cool-downs (bevlab.jobs.branches; +recipe=wsd_steps)
