@@ -38,9 +38,8 @@ def branch_steps(cfg: DictConfig) -> dict[int, int]:
     """``trainer.branches``' budgets, each with the stem's step where its cool-down starts
     (where it branches off); ``{}`` without branches. ValueError naming the key when the
     job cannot branch: a recipe of stages, processes launched per rank (``ddp``), another
-    schedule than ``warmup_stable_decay``
-    with ``warmup_steps``, a budget that is not below ``trainer.max_steps``, or one whose
-    cool-down would start inside the warm-up."""
+    schedule than ``warmup_stable_decay`` with ``warmup_steps``, a budget that is not below
+    ``trainer.max_steps``, or one whose cool-down would start inside the warm-up."""
     budgets = list(cfg.trainer.get("branches") or [])
     if not budgets:
         return {}
