@@ -40,7 +40,7 @@ def test_a_branch_is_the_separate_run_of_its_budget(tmp_path):
         branch = runs.Run.of(branch_config(stem, budget))
         separate = tmp_path / f"separate{budget}"
         ref = train(_cfg(tmp_path, [f"trainer.max_steps={budget}"]), separate)
-        got = runs.Run.of(branch_config(stem, budget)).metrics()
+        got = branch.metrics()
         assert got is not None and got["step"] == budget
         for k, v in ref.items():
             if k.startswith("val/"):
