@@ -18,13 +18,12 @@ from __future__ import annotations
 
 import copy
 import logging
-import os
-import shutil
 from pathlib import Path
 
 import lightning as L
 from omegaconf import DictConfig, OmegaConf
 
+from bevlab.formats.files import atomic_write_bytes
 from bevlab.lit.schedule import cooldown_start
 from bevlab.run_lock import hold_run_dir
 from bevlab.runs import Run
@@ -94,19 +93,19 @@ def branch_config(cfg: DictConfig, budget: int) -> DictConfig:
     return c
 
 
-def seed_branch(stem_dir: Path, budget: int, branch: Run) -> bool:
+def seed_branch(stem_dir: Path, budget: int, branch: Run) -> None:
     """Put the stem's ``branch-<budget>.ckpt`` in ``branch``'s directory as its
     ``last.ckpt``, and the stem's ``curve.json`` beside it (a validation at the branch step
     ran after the checkpoint was saved: the resumed curve keeps that point from the file,
     ``LearningCurve``), so that training the branch resumes there; unless the branch has a
-    checkpoint of its own (it was interrupted: it resumes from that). False, with a
-    warning, when the stem has no such checkpoint (it finished before it was asked to
+    checkpoint of its own (interrupted or finished: it resumes from that, or is reused). A
+    warning when the stem has no such checkpoint (it finished before it was asked to
     branch: the branch then trains from step 0, the same run at its full cost)."""
     source = branch_checkpoint(stem_dir, budget)
     last = branch.path / "checkpoints" / "last.ckpt"
     with hold_run_dir(branch.path):
         if last.is_file():
-            return True
+            return
         if not source.is_file():
             log.warning(
                 "%s: missing (the stem trained without trainer.branches=[%d]); the %d-step "
@@ -115,15 +114,12 @@ def seed_branch(stem_dir: Path, budget: int, branch: Run) -> bool:
                 budget,
                 budget,
             )
-            return False
-        last.parent.mkdir(parents=True, exist_ok=True)
+            return
         curve = Path(stem_dir) / "curve.json"
         for src, dst in ((curve, branch.path / "curve.json"), (source, last)):
-            if src.is_file():
-                tmp = dst.with_name(f".{dst.name}.tmp")
-                shutil.copyfile(src, tmp)
-                os.replace(tmp, dst)  # the checkpoint last: a copy cut short seeds nothing
-    return True
+            if src.is_file():  # the checkpoint last: a copy cut short seeds nothing
+                atomic_write_bytes(dst, src.read_bytes())
+    log.info("%s: the %d-step branch resumes from the stem", branch.path, budget)
 
 
 class BranchCheckpoints(L.Callback):

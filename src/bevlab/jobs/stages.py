@@ -59,14 +59,10 @@ def train(cfg: DictConfig, run_dir: Path | None = None, callbacks: list | None =
 def train_branches(cfg: DictConfig, stem_dir: Path) -> None:
     """Each budget of ``trainer.branches`` trained as its own run of the store, resumed from
     the stem's checkpoint at its cool-down start (``bevlab.jobs.branches``); a finished
-    branch is reused."""
+    branch is reused (``train``)."""
     for budget in branch_steps(cfg):
         branch = Run.of(branch_config(cfg, budget))
-        if branch.problem() is None:
-            log.info("%s: the %d-step branch finished before", branch.path, budget)
-            continue
-        if seed_branch(stem_dir, budget, branch):
-            log.info("%s: the %d-step branch resumes from the stem", branch.path, budget)
+        seed_branch(stem_dir, budget, branch)
         train(branch.cfg)
 
 
