@@ -1,8 +1,11 @@
 """Helpers shared by the tests: smoke configs and the session's smoke cache, running
-bevlab in subprocesses and through its entry points."""
+bevlab in subprocesses and through its entry points, hand-made finished runs."""
 
+import json
 import signal
 from pathlib import Path
+
+import numpy as np
 
 
 def default_sigint() -> None:
@@ -80,3 +83,25 @@ def run_entry(entry: str, args: list[str], monkeypatch, capsys) -> tuple[int, st
         code = e.code
     captured = capsys.readouterr()
     return code, captured.err, captured.out
+
+
+def finished_run(cfg, steps, seed, per_seq_iou, minutes=1.0, ipm=None):
+    """A hand-made finished run of ``cfg`` at ``steps``/``seed`` in its run store (a budget
+    ladder's rung, ``report.ladder``): one class, each sequence's counts
+    giving IoU ``per_seq_iou[i]`` on 1000 true cells (TP + FN), no false positives; with
+    ``ipm``, the IPM baseline's counts too, built the same way."""
+    from bevlab import runs
+    from bevlab.report import ladder
+
+    run = runs.Run.of(ladder.at_budget(cfg, steps, seed))
+    run.path.mkdir(parents=True)
+
+    def block(values):
+        seqs = {f"s{i}": [[1000 * v], [0.0], [1000 * (1 - v)]] for i, v in enumerate(values)}
+        return {"classes": ["road"], "samples": 8, "sequences": seqs}
+
+    counts = {"val": block(per_seq_iou)} | ({"baseline/IPM": block(ipm)} if ipm else {})
+    (run.path / "counts.json").write_text(json.dumps(counts))
+    m = {"step": steps, "val/mIoU": float(np.mean(per_seq_iou)), "curve/train_minutes": minutes}
+    (run.path / "metrics.json").write_text(json.dumps(m))
+    run.save_config()

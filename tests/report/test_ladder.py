@@ -10,6 +10,7 @@ from omegaconf import OmegaConf
 
 from bevlab import runs
 from bevlab.report import ladder
+from tests.helpers import finished_run
 
 
 def _cfg(tmp_path, steps=100):
@@ -18,30 +19,12 @@ def _cfg(tmp_path, steps=100):
     )
 
 
-def _finish(cfg, steps, seed, per_seq_iou, minutes=1.0, ipm=None):
-    """A finished run of ``cfg`` at ``steps``/``seed``: one class, each sequence's counts
-    giving IoU ``per_seq_iou[i]`` on 1000 true cells (TP + FN), no false positives; with
-    ``ipm``, the IPM baseline's counts too, built the same way."""
-    run = runs.Run.of(ladder.at_budget(cfg, steps, seed))
-    run.path.mkdir(parents=True)
-
-    def block(values):
-        seqs = {f"s{i}": [[1000 * v], [0.0], [1000 * (1 - v)]] for i, v in enumerate(values)}
-        return {"classes": ["road"], "samples": 8, "sequences": seqs}
-
-    counts = {"val": block(per_seq_iou)} | ({"baseline/IPM": block(ipm)} if ipm else {})
-    (run.path / "counts.json").write_text(json.dumps(counts))
-    m = {"step": steps, "val/mIoU": float(np.mean(per_seq_iou)), "curve/train_minutes": minutes}
-    (run.path / "metrics.json").write_text(json.dumps(m))
-    run.save_config()
-
-
 def test_a_budget_is_converged_only_when_2n_gains_little_on_two_seeds(tmp_path):
     cfg = _cfg(tmp_path)
     seqs = [0.40, 0.42, 0.38, 0.41, 0.39, 0.40]
     for steps, shift, minutes in ((50, 0.0, 1.0), (100, 0.05, 2.0), (200, 0.052, 4.0)):
         for seed in (0, 1):
-            _finish(cfg, steps, seed, [v + shift + 0.001 * seed for v in seqs], minutes)
+            finished_run(cfg, steps, seed, [v + shift + 0.001 * seed for v in seqs], minutes)
     lad = ladder.Ladder.of(cfg)
     assert [r.steps for r in lad.rungs] == [50, 100, 200]
     first, second = lad.steps
@@ -61,14 +44,14 @@ def test_a_budget_is_converged_only_when_2n_gains_little_on_two_seeds(tmp_path):
 def test_one_seed_or_a_wide_interval_is_not_judged(tmp_path):
     cfg = _cfg(tmp_path)
     for steps in (100, 200):
-        _finish(cfg, steps, 0, [0.4, 0.5])
+        finished_run(cfg, steps, 0, [0.4, 0.5])
     (step,) = ladder.Ladder.of(cfg).steps
     assert step.converged is None and "1 seed" in step.reason
     # two seeds, no mean gain, but sequences that disagree by +-3 points: upper end >= 1
     cfg2 = _cfg(tmp_path / "wide")
     for seed in (0, 1):
-        _finish(cfg2, 100, seed, [0.40, 0.40, 0.40, 0.40])
-        _finish(cfg2, 200, seed, [0.43, 0.37, 0.43, 0.37])
+        finished_run(cfg2, 100, seed, [0.40, 0.40, 0.40, 0.40])
+        finished_run(cfg2, 200, seed, [0.43, 0.37, 0.43, 0.37])
     lad = ladder.Ladder.of(cfg2)
     assert lad.steps[0].converged is None and "upper end" in lad.steps[0].reason
     assert lad.time_to_accuracy() is None
@@ -76,8 +59,8 @@ def test_one_seed_or_a_wide_interval_is_not_judged(tmp_path):
 
 def test_rungs_stop_at_the_first_missing_seed_and_need_counts(tmp_path):
     cfg = _cfg(tmp_path)
-    _finish(cfg, 100, 0, [0.4])
-    _finish(cfg, 100, 2, [0.5])  # seed 1 missing: seed 2 is not read
+    finished_run(cfg, 100, 0, [0.4])
+    finished_run(cfg, 100, 2, [0.5])  # seed 1 missing: seed 2 is not read
     (rung,) = ladder.Ladder.of(cfg).rungs
     assert rung.seeds == [0]
     (runs.Run.of(ladder.at_budget(cfg, 100, 0)).path / "counts.json").unlink()
@@ -98,7 +81,7 @@ def test_the_report_marks_a_row_by_its_ladder_where_2n_was_trained(tmp_path):
     C = len(t.columns)
     for seed in (0, 1):
         for steps, shift in ((100, 0.0), (200, 0.05)):
-            _finish(cfg, steps, seed, [0.40 + shift, 0.42 + shift, 0.38 + shift])
+            finished_run(cfg, steps, seed, [0.40 + shift, 0.42 + shift, 0.38 + shift])
             stored = runs.Run.of(ladder.at_budget(cfg, steps, seed))  # every class alike
             m = json.loads((stored.path / "metrics.json").read_text())
             m |= {f"val/IoU/{c}": m["val/mIoU"] for _, c in t.columns}
@@ -129,12 +112,12 @@ def test_a_candidate_reaches_the_reference_at_its_least_close_budget_on_two_seed
     ipm = [0.35, 0.36, 0.34, 0.35, 0.37, 0.33]
     for steps, shift in ((100, 0.0), (200, 0.002)):
         for seed in (0, 1):
-            _finish(ref, steps, seed, [v + shift + 0.001 * seed for v in seqs], ipm=ipm)
+            finished_run(ref, steps, seed, [v + shift + 0.001 * seed for v in seqs], ipm=ipm)
     cand = OmegaConf.merge(ref, {"net": {"compress": "conv1x1"}})
     for steps, shift, minutes in ((50, -0.03, 0.5), (100, -0.002, 1.0), (200, 0.0, 2.0)):
         for seed in (0, 1) if steps > 50 else (0,):
             v = [v + shift + 0.001 * seed for v in seqs]
-            _finish(cand, steps, seed, v, minutes, ipm=ipm)
+            finished_run(cand, steps, seed, v, minutes, ipm=ipm)
     reference, candidate = ladder.Ladder.of(ref), ladder.Ladder.of(cand)
     assert reference.converged_budget() == 100
     value = reference.rungs[-1]
@@ -158,8 +141,8 @@ def test_a_candidate_that_loses_the_sign_of_a_comparison_does_not_qualify(tmp_pa
     seqs = [0.40, 0.42, 0.38, 0.41]
     for steps in (100, 200):
         for seed in (0, 1):
-            _finish(ref, steps, seed, seqs, ipm=[v - 0.05 for v in seqs])
-            _finish(cand, steps, seed, seqs, ipm=[v + 0.05 for v in seqs])
+            finished_run(ref, steps, seed, seqs, ipm=[v - 0.05 for v in seqs])
+            finished_run(cand, steps, seed, seqs, ipm=[v + 0.05 for v in seqs])
     kept = ladder.signs_kept(ladder.Ladder.of(cand).rungs[0], ladder.Ladder.of(ref).rungs[-1])
     assert kept["baseline/IPM"][2] == "no"
     text = "\n".join(ladder.against(ladder.Ladder.of(cand), ladder.Ladder.of(ref)))
@@ -168,7 +151,7 @@ def test_a_candidate_that_loses_the_sign_of_a_comparison_does_not_qualify(tmp_pa
 
 def test_a_run_ends_with_its_ladder_or_says_why_it_has_none(tmp_path):
     cfg = _cfg(tmp_path)
-    _finish(cfg, 100, 0, [0.4, 0.5])
+    finished_run(cfg, 100, 0, [0.4, 0.5])
     assert "| 100 | 1 | 45.00 |" in "\n".join(ladder.job_lines(cfg, records=None))
     density = _cfg(tmp_path / "density")
     run = runs.Run.of(density)
@@ -177,3 +160,21 @@ def test_a_run_ends_with_its_ladder_or_says_why_it_has_none(tmp_path):
     run.save_config()
     (line,) = ladder.job_lines(density, records=None)
     assert line.startswith("no budget ladder: ") and "no 'val' counts" in line
+
+
+def test_a_recipe_stage_has_the_ladder_of_its_own_runs(tmp_path):
+    """``stage``: the ladder of a recipe's stage is read from the stage's own runs (those the
+    recipes share), whatever the recipe's other stages."""
+    recipe = _cfg(tmp_path)
+    recipe.stages = {"pretrain": {"mode": "rendbev"}, "finetune": {"mode": "finetune"}}
+    recipe.mode = "rendbev"
+    pretrain = ladder.stage_job(recipe, "pretrain")
+    assert "stages" not in pretrain and pretrain.trainer.max_steps == 100
+    for seed in (0, 1):
+        finished_run(pretrain, 100, seed, [0.40, 0.41, 0.39])
+        finished_run(pretrain, 200, seed, [0.50, 0.51, 0.49])
+    (step,) = ladder.Ladder.of(recipe, stage="pretrain").steps
+    assert step.converged is False and step.gain.point == pytest.approx(10.0)
+    assert ladder.Ladder.of(recipe).rungs == []  # the recipe itself never finished
+    with pytest.raises(ValueError, match="stage 'field' not in the job's stages"):
+        ladder.Ladder.of(recipe, stage="field")

@@ -118,16 +118,6 @@ def test_plan_shares_runs_and_uses_the_synthetic_twin_without_data(tmp_path):
         matrix.plan(ALL, "fast", sources)
 
 
-def test_quick_matrix_trains_a_table_for_its_own_length(tmp_path):
-    sources = _sources(tmp_path)
-    chosen = [tables.by_id("motion"), tables.by_id("3.1")]
-    jobs = matrix.plan(chosen, "quick", sources, (f"paths.output_dir={tmp_path}/out",))
-    assert jobs[Run("motion_plain")].cfg.trainer.max_steps == 1000  # Table.quick_steps
-    assert jobs[Run("nuscenes_5pct")].cfg.trainer.max_steps == 200  # the matrix default
-    smoke = matrix.plan(chosen, "smoke", sources, (f"paths.output_dir={tmp_path}/out",))
-    assert smoke[Run("motion_plain")].cfg.trainer.max_steps == 4  # only quick is lengthened
-
-
 def test_present_dataset_is_read_where_it_is(tmp_path):
     (tmp_path / "data" / "kitti360").mkdir(parents=True)
     src = matrix.data_source("kitti360", (f"paths.data_dir={tmp_path}/data",))

@@ -16,7 +16,7 @@ from pathlib import Path
 from bevlab.cli import log_to_stdout
 from bevlab.config import register_resolvers
 from bevlab.formats.files import atomic_write_bytes
-from bevlab.report import figures, matrix, tables, trends, values, write
+from bevlab.report import budgets, figures, matrix, tables, trends, values, write
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +55,18 @@ def main(argv: list[str] | None = None) -> int:
     if n_seeds < 1:
         ap.error(f"--seeds: expected an integer >= 1, got {n_seeds}")
     seeds = {t.id: n_seeds for t in chosen if t.id in trends.TREND_TABLES}
-    jobs = matrix.plan(chosen, args.profile, sources, extra, seeds, Path(args.out) / "runs")
+    records = Path(args.out) / "runs"
+    jobs = matrix.plan(chosen, args.profile, sources, extra, seeds, records)
+    budget_section = []
+    if args.profile == "quick" and not matrix.sets_budget(extra):
+        budget_section = [
+            "## Budgets of the quick matrix",
+            "Each kind of run (a recipe's stage included) trains for its budget "
+            "(`bevlab.report.budgets`), set from the ladder of one job of that kind; "
+            "the verdict is what that ladder says of the budget now.",
+            "\n".join(budgets.verdict_lines(records=records)),
+        ]
+        print("[report] budgets of the quick matrix:\n" + budget_section[-1])
     status = matrix.run_all(jobs, train=not args.no_train)
 
     out = Path(args.out) / args.profile
@@ -67,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{' ' + ' '.join(extra) if extra else ''}. Thesis rows are the thesis' numbers; bevlab "
         "rows are measured here. A bevlab row with a note and no numbers is a path bevlab has "
         "not built, or a run that has not finished.",
+        *budget_section,
     ]
     for t in chosen:
         if t is tables.COMPUTE:

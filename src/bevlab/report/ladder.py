@@ -18,9 +18,10 @@ A candidate *reaches* a reference's converged value at the least budget whose pa
 difference from it is at least -``NEAR`` (0.5) points with the 90 % interval's lower end
 above ``FLOOR`` (-1 point), on ``SEEDS`` seeds (issue 38, item 4).
 
-``python -m bevlab.report.ladder [--records reports/runs] [--reference OVERRIDES] OVERRIDES...``
-prints the ladder of the training job ``bevlab-train OVERRIDES...`` would run and, with a
-reference job ('' for the default job), each rung's difference from its converged value.
+``python -m bevlab.report.ladder [--records reports/runs] [--stage NAME] [--reference OVERRIDES]
+OVERRIDES...`` prints the ladder of the training job ``bevlab-train OVERRIDES...`` would run
+(or of its recipe's stage ``NAME``, e.g. the RendBEV pretraining) and, with a reference job
+('' for the default job), each rung's difference from its converged value.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from bevlab import runs
 from bevlab.config import config_hash
+from bevlab.jobs.stages import stage_config
 from bevlab.metrics import prefix_counts, read_counts
 from bevlab.report.stats import (
     MIN_CELLS,
@@ -99,6 +101,16 @@ def at_budget(cfg: DictConfig, steps: int, seed: int) -> DictConfig:
     OmegaConf.update(c, "trainer.max_steps", steps)
     OmegaConf.update(c, "seed", seed)
     return c
+
+
+def stage_job(cfg: DictConfig, stage: str) -> DictConfig:
+    """The config that stage ``stage`` of the recipe ``cfg`` trains (its own run when the
+    recipes share it: a RendBEV pretraining, a density field); ValueError naming the
+    stages when ``cfg`` has no such stage."""
+    stages = cfg.get("stages") or {}
+    if stage not in stages:
+        raise ValueError(f"ladder: stage '{stage}' not in the job's stages {list(stages)}")
+    return stage_config(cfg, stages[stage])
 
 
 def read_rung(
@@ -201,9 +213,18 @@ class Ladder:
     steps: list[Step]  # between consecutive rungs that are a factor 2 apart
 
     @classmethod
-    def of(cls, cfg: DictConfig, store: Path | None = None, records: Path | None = None) -> Ladder:
+    def of(
+        cls,
+        cfg: DictConfig,
+        store: Path | None = None,
+        records: Path | None = None,
+        stage: str | None = None,
+    ) -> Ladder:
         """The ladder around ``cfg``'s own budget (``FACTORS``) in ``store`` (default
-        ``cfg``'s run store) or ``records``."""
+        ``cfg``'s run store) or ``records``; with ``stage``, the ladder of that stage of
+        the recipe ``cfg`` (``stage_job``)."""
+        if stage is not None:
+            cfg = stage_job(cfg, stage)
         base = int(cfg.trainer.max_steps)
         budgets = sorted({int(round(base * f)) for f in FACTORS if base * f >= 1})
         store = runs.store_root(cfg) if store is None else store
@@ -373,16 +394,17 @@ def main(argv=None) -> None:
         help="a reference job's overrides in one argument ('' for the default job): each "
         "rung is compared with its converged value",
     )
+    p.add_argument("--stage", help="the ladder of this stage of the job's recipe (e.g. pretrain)")
     p.add_argument("overrides", nargs="*", help="the job's bevlab-train overrides")
     a = p.parse_args(argv)
 
-    def of(overrides: list[str]) -> Ladder:
-        found = Ladder.of(compose_train(overrides), records=a.records)
+    def of(overrides: list[str], stage: str | None = None) -> Ladder:
+        found = Ladder.of(compose_train(overrides), records=a.records, stage=stage)
         if not found.rungs:
             raise SystemExit(f"no finished run of bevlab-train {' '.join(overrides)} at any budget")
         return found
 
-    ladder = of(a.overrides)
+    ladder = of(a.overrides, a.stage)
     print("\n".join(ladder.lines()))
     if a.reference is not None:
         print("\n" + "\n".join(against(ladder, of(a.reference.split()))))

@@ -35,7 +35,9 @@ from bevlab.config import config_hash, result_defining, short_hash
 from bevlab.console import format_duration
 from bevlab.formats.files import atomic_write_bytes
 from bevlab.jobs import environment
+from bevlab.jobs.stages import stage_config
 from bevlab.lifetime import die_with_parent
+from bevlab.report.budgets import budget_overrides
 from bevlab.report.ladder import at_budget
 from bevlab.report.tables import Run, Table, seeded
 from bevlab.run_lock import RunDirLocked, hold_run_dir
@@ -43,10 +45,6 @@ from bevlab.sweep.trial import compose_train
 
 TRAIN_COMMAND = [sys.executable, "-m", "bevlab.cli.train"]  # bevlab-train
 PROFILES = ("smoke", "quick", "full")
-# What the matrix adds to a profile. quick: 200 steps per run (the quick profile trains 500)
-# so that the 33 runs fit 3 hours on a 2-core CPU (about 1.1 s per step at quick sizes);
-# a table may set its own quick length (``Table.quick_steps``: the motion study's 1000).
-MATRIX_OVERRIDES = {"smoke": (), "quick": ("trainer.max_steps=200",), "full": ()}
 log = logging.getLogger(__name__)
 NAMES = {"nuscenes": "nuScenes", "kitti360": "KITTI-360", "vssim": "VS-Sim"}
 
@@ -120,7 +118,8 @@ def plan(
     """The unique jobs of ``tables`` (a run shown by several tables is one job), in order;
     a table's runs are trained with ``seeds[table id]`` seeds (default 1): seed k > 0 is
     the run with ``seed=k`` (``tables.seeded``); ``records``: the folder of exported run
-    records to reuse and export to."""
+    records to reuse and export to. The quick matrix trains each run and recipe stage for
+    its kind's budget (``report.budgets``) unless ``extra`` sets ``trainer.max_steps``."""
     if profile not in PROFILES:
         raise ValueError(f"PROFILE: expected one of {PROFILES}, got '{profile}'")
     jobs: dict[Run, Job] = {}
@@ -132,22 +131,26 @@ def plan(
                 run = seeded(row.run, k)
                 if run not in jobs:
                     ds = sources[row.dataset or t.dataset]
-                    length = MATRIX_OVERRIDES[profile]
-                    if profile == "quick" and t.quick_steps is not None:
-                        length = (f"trainer.max_steps={t.quick_steps}",)
                     overrides = [
                         f"+experiment={run.experiment}",
                         *ds.overrides,
                         f"profile={profile}",
-                        *length,
                         *run.overrides,
                         *extra,
                     ]
                     cfg = compose_train(overrides)
+                    if profile == "quick" and not sets_budget(extra):
+                        overrides[3:3] = budget_overrides(cfg)  # the run's own may override
+                        cfg = compose_train(overrides)
                     jobs[run] = Job(run, overrides, cfg, runs.Run.of(cfg, records))
                 if t.id not in jobs[run].tables:
                     jobs[run].tables.append(t.id)
     return jobs
+
+
+def sets_budget(overrides: tuple[str, ...]) -> bool:
+    """Whether the command-line ``overrides`` set ``trainer.max_steps`` themselves."""
+    return any(o.split("=", 1)[0].lstrip("+~") == "trainer.max_steps" for o in overrides)
 
 
 def hardware() -> str:
@@ -210,9 +213,7 @@ def planned_steps(job: Job) -> int:
     stages = job.cfg.get("stages")
     if not stages:
         return int(job.cfg.trainer.max_steps)
-    return sum(
-        int(dict(o).get("trainer.max_steps", job.cfg.trainer.max_steps)) for o in stages.values()
-    )
+    return sum(int(stage_config(job.cfg, o).trainer.max_steps) for o in stages.values())
 
 
 def job_family(cfg: DictConfig) -> str:

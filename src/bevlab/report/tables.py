@@ -52,8 +52,6 @@ class Table:
     group_name: str = ""  # header of the group column ("BEV (%)"), "" when there is none
     paper: str | None = field(default=None)  # paper CSV name; None: table_<id>.csv
     thesis: bool = True  # False: a bevlab study the thesis has no table for
-    quick_steps: int | None = None  # the quick matrix's length for this table's runs, when
-    # its default (MATRIX_OVERRIDES) is too short to measure what the table studies
 
     @property
     def paper_file(self) -> str:
@@ -378,7 +376,6 @@ TABLES: tuple[Table, ...] = (
         ),
         extra="split",
         thesis=False,
-        quick_steps=1000,  # at 200 steps not even the static world learns an object class
     ),
     Table(
         "objects",
@@ -402,7 +399,6 @@ TABLES: tuple[Table, ...] = (
         ),
         extra="split",
         thesis=False,
-        quick_steps=1000,  # as the motion study: its plain run is this table's default
     ),
     Table(
         "4.2-random",

@@ -12,7 +12,7 @@ from importlib import resources
 import numpy as np
 
 from bevlab.metrics import prefix_counts, read_counts
-from bevlab.report.ladder import Ladder, Step
+from bevlab.report.ladder import Ladder, Step, stage_job
 from bevlab.report.matrix import Job, format_duration
 from bevlab.report.stats import (
     MIN_CELLS,
@@ -232,12 +232,15 @@ def plateau(out: RowValues, row: Row, jobs: list[Job]) -> None:
     viewpoint prefixes, not the baselines): the mean over seeds of the runs' last-quarter
     gain (``[<stage>/]curve/last_quarter_gain``, points) and the seed noise, the standard
     deviation over seeds, or with one seed half the width of the row's interval; and for
-    a run's own val rows, its budget ladder's step to 2N where that was trained."""
-    if row.prefix == "val" and jobs:
-        cfg = jobs[0].cfg
+    a run's own val rows (``val``, or a recipe stage's ``<stage>/val``), its budget ladder's
+    step to 2N where that was trained."""
+    stage = row.prefix.removesuffix("/val") if row.prefix.endswith("/val") else None
+    cfg = jobs[0].cfg if jobs else None
+    if cfg is not None and (row.prefix == "val" or stage in (cfg.get("stages") or {})):
         stored = jobs[0].stored
-        ladder = Ladder.of(cfg, stored.path.parent, stored.records)
-        out.ladder = ladder.step_from(int(cfg.trainer.max_steps))
+        ladder = Ladder.of(cfg, stored.path.parent, stored.records, stage)
+        budget = (cfg if stage is None else stage_job(cfg, stage)).trainer.max_steps
+        out.ladder = ladder.step_from(int(budget))
     if row.prefix.endswith("val"):
         key = row.prefix.removesuffix("val") + "curve/last_quarter_gain"
     elif row.prefix.startswith("viewpoint/"):

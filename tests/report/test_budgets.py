@@ -1,0 +1,81 @@
+"""The quick matrix's budgets per kind of run (``bevlab.report.budgets``): which steps each
+run and recipe stage trains, and what each budget's ladder says of it."""
+
+import pytest
+from omegaconf import OmegaConf
+
+from bevlab.jobs.stages import stage_config
+from bevlab.report import budgets, matrix, tables
+from bevlab.report.budgets import QUICK, Budget
+from bevlab.report.tables import Run
+from bevlab.sweep.trial import compose_train
+from tests.helpers import finished_run
+from tests.report.test_report import _sources
+
+
+def test_each_run_and_recipe_stage_gets_its_kinds_budget():
+    kinds = {"rendbev": Budget(300), "finetune": Budget(70), "density": Budget(None)}
+    plain = OmegaConf.create({"mode": "rendbev", "trainer": {"max_steps": 5}})
+    assert budgets.budget_overrides(plain, kinds) == ("trainer.max_steps=300",)
+    recipe = OmegaConf.create(
+        {
+            "mode": "rendbev",
+            "trainer": {"max_steps": 5},
+            "stages": {
+                "field": {"mode": "density"},
+                "pretrain": {"mode": "rendbev"},
+                "finetune": {"mode": "finetune"},
+            },
+        }
+    )
+    assert budgets.budget_overrides(recipe, kinds) == (
+        "++stages.pretrain.trainer.max_steps=300",
+        "++stages.finetune.trainer.max_steps=70",
+    )  # the density field keeps the profile's budget
+    with pytest.raises(ValueError, match="no budget for mode 'supervised'"):
+        budgets.budget_overrides(OmegaConf.create({"mode": "supervised"}), kinds)
+
+
+def test_quick_matrix_trains_each_kind_for_its_budget(tmp_path):
+    sources = _sources(tmp_path)
+    chosen = [tables.by_id("motion"), tables.by_id("3.1"), tables.by_id("3.6")]
+    out = (f"paths.output_dir={tmp_path}/out",)
+    jobs = matrix.plan(chosen, "quick", sources, out)
+    assert jobs[Run("motion_plain")].cfg.trainer.max_steps == QUICK["rendbev"].steps
+    scratch = jobs[Run("nuscenes_5pct_scratch")].cfg
+    assert scratch.mode == "supervised" and scratch.trainer.max_steps == QUICK["supervised"].steps
+    recipe = jobs[Run("nuscenes_5pct")]
+    steps = {k: stage_config(recipe.cfg, o).trainer.max_steps for k, o in recipe.cfg.stages.items()}
+    assert steps == {"pretrain": QUICK["rendbev"].steps, "finetune": QUICK["finetune"].steps}
+    assert matrix.planned_steps(recipe) == QUICK["rendbev"].steps + QUICK["finetune"].steps
+    # a length on the command line is the user's: every run and stage trains it
+    short = matrix.plan(chosen, "quick", sources, (*out, "trainer.max_steps=50"))
+    assert matrix.planned_steps(short[Run("nuscenes_5pct")]) == 100
+    assert short[Run("motion_plain")].cfg.trainer.max_steps == 50
+    smoke = matrix.plan(chosen, "smoke", sources, out)
+    assert smoke[Run("motion_plain")].cfg.trainer.max_steps == 4  # only quick has budgets
+
+
+def test_every_run_of_the_quick_matrix_trains_its_kinds_budget(tmp_path):
+    own = compose_train(["profile=quick"]).trainer.max_steps  # a kind without a budget's
+    for j in matrix.plan(list(tables.TABLES), "quick", _sources(tmp_path)).values():
+        stages = j.cfg.get("stages") or {}
+        for part in [stage_config(j.cfg, o) for o in stages.values()] or [j.cfg]:
+            assert part.trainer.max_steps == (QUICK[part.mode].steps or own), (j.name, part.mode)
+
+
+def test_verdicts_read_each_budgets_ladder(tmp_path):
+    job = ("+experiment=nuscenes_5pct_scratch", "profile=smoke", f"paths.output_dir={tmp_path}")
+    kinds = {
+        "supervised": Budget(100, job),
+        "rendbev": Budget(100, ("+experiment=nuscenes_5pct", *job[1:]), "pretrain"),
+        "density": Budget(None, note="no ladder: a density field has no val IoU"),
+    }
+    scratch = compose_train(list(job))
+    for seed in (0, 1):
+        finished_run(scratch, 100, seed, [0.40, 0.41, 0.39])
+        finished_run(scratch, 200, seed, [0.401, 0.411, 0.391])
+    lines = budgets.verdict_lines(kinds, records=None)
+    assert lines[2].startswith("| supervised | 100 |") and "converged: 2N gains +0.10" in lines[2]
+    assert "(stage pretrain)" in lines[3] and "not judged: no run at this budget" in lines[3]
+    assert lines[4] == "| density | the profile's | | | no ladder: a density field has no val IoU |"
