@@ -7,6 +7,7 @@ from omegaconf import OmegaConf
 from bevlab.jobs.stages import stage_config
 from bevlab.report import budgets, matrix, tables
 from bevlab.report.budgets import QUICK, Budget
+from bevlab.report.ladder import stage_job
 from bevlab.report.tables import Run
 from bevlab.sweep.trial import compose_train
 from tests.helpers import finished_run
@@ -75,7 +76,11 @@ def test_verdicts_read_each_budgets_ladder(tmp_path):
     for seed in (0, 1):
         finished_run(scratch, 100, seed, [0.40, 0.41, 0.39])
         finished_run(scratch, 200, seed, [0.401, 0.411, 0.391])
+    pretrain = stage_job(compose_train(list(kinds["rendbev"].ladder)), "pretrain")
+    finished_run(pretrain, 100, 0, [0.40, 0.41, 0.39])
+    finished_run(pretrain, 200, 0, [0.50, 0.51, 0.49])  # the recipe's stage, one seed
     lines = budgets.verdict_lines(kinds, records=None)
     assert lines[2].startswith("| supervised | 100 |") and "converged: 2N gains +0.10" in lines[2]
-    assert "(stage pretrain)" in lines[3] and "not judged: no run at this budget" in lines[3]
+    assert ", 2 seeds |" in lines[2]
+    assert "(stage pretrain)" in lines[3] and "1 seed | climbing: 2N gains +10.00" in lines[3]
     assert lines[4] == "| density | the profile's | | | no ladder: a density field has no val IoU |"

@@ -19,7 +19,7 @@ from omegaconf import DictConfig
 
 from bevlab import runs
 from bevlab.jobs.stages import stage_config
-from bevlab.report.ladder import Ladder, at_budget, stage_job
+from bevlab.report.ladder import Ladder, at_budget, n_seeds, stage_job
 from bevlab.sweep.trial import compose_train
 
 
@@ -93,7 +93,7 @@ def verdict_lines(
             gain, verdict = "", "not judged: no run at this budget and twice it"
         else:
             lo, hi = step.gain.interval()
-            gain = f"{step.gain.point:+.2f} [{lo:+.2f}, {hi:+.2f}], {step.seeds} seeds"
+            gain = f"{step.gain.point:+.2f} [{lo:+.2f}, {hi:+.2f}], {n_seeds(step.seeds)}"
             verdict = step.reason
         out.append(f"| {kind} | {b.steps} | {job} | {gain} | {verdict} |")
     return out
