@@ -53,6 +53,14 @@ def test_quick_matrix_trains_each_kind_for_its_budget(tmp_path):
     short = matrix.plan(chosen, "quick", sources, (*out, "trainer.max_steps=50"))
     assert matrix.planned_steps(short[Run("nuscenes_5pct")]) == 100
     assert short[Run("motion_plain")].cfg.trainer.max_steps == 50
+    # with the real data (no dataset override) the budgets still follow the profile
+    real = sources | {"nuscenes": matrix.DataSource("nuscenes", (), "real nuScenes")}
+    on_real = matrix.plan([tables.by_id("3.1")], "quick", real, out)[Run("nuscenes_5pct")]
+    assert on_real.overrides[:3] == [
+        "+experiment=nuscenes_5pct",
+        "profile=quick",
+        f"++stages.pretrain.trainer.max_steps={QUICK['rendbev'].steps}",
+    ]
     smoke = matrix.plan(chosen, "smoke", sources, out)
     assert smoke[Run("motion_plain")].cfg.trainer.max_steps == 4  # only quick has budgets
 

@@ -547,3 +547,16 @@ def test_the_matrix_prints_its_planned_time_before_it_starts(tmp_path):
         "included (1 of 3 runs timed by the same job at another budget or seed, 1 by the "
         "same network on the same data, the rest at 2.50 s a step, the median of 4 timed runs)"
     )
+    # another recipe sharing the pretraining plans its fine-tuning only; once the shared
+    # stage has finished, neither recipe plans it
+    other = recipe | {"stages": recipe["stages"] | {"finetune": {"mode": "finetune",
+                      "trainer.max_steps": 300}}}  # fmt: skip
+    todo.append(job(other))
+    assert matrix.planned_time(todo, times).startswith(  # + 300 x 4.0 s
+        "planned: 4 runs, 2100 training steps: about 2h00m of training"
+    )
+    pretrain = stage_config(todo[1].cfg, todo[1].cfg.stages.pretrain)
+    job(OmegaConf.to_container(pretrain), timed(4.0) | {"step": 500})  # finished
+    assert matrix.planned_time(todo, matrix.StepTimes()).startswith(
+        "planned: 4 runs, 1600 training steps"
+    )

@@ -140,7 +140,8 @@ def plan(
                     ]
                     cfg = compose_train(overrides)
                     if profile == "quick" and not sets_budget(extra):
-                        overrides[3:3] = budget_overrides(cfg)  # the run's own may override
+                        at = 2 + len(ds.overrides)  # after the profile: the run's own win
+                        overrides[at:at] = budget_overrides(cfg)
                         cfg = compose_train(overrides)
                     jobs[run] = Job(run, overrides, cfg, runs.Run.of(cfg, records))
                 if t.id not in jobs[run].tables:
@@ -207,13 +208,28 @@ def log_tail(job: Job, lines: int = 6) -> str:
     return "\n".join(f.read_text(errors="replace").splitlines()[-lines:])
 
 
-def planned_steps(job: Job) -> int:
+SHARED_MODES = ("rendbev", "density")  # a recipe's stages of these modes are runs of their own
+
+
+def planned_steps(job: Job, counted: set[str] | None = None) -> int:
     """The training steps of a job: its ``trainer.max_steps``, or its stages' (each stage
-    may set its own; a shared stage counts once per job here)."""
+    may set its own). With ``counted`` (the run keys of the shared stages planned so far,
+    updated), a stage that recipes share counts only if no job before counted it and it
+    has not finished in the store or the records."""
     stages = job.cfg.get("stages")
     if not stages:
         return int(job.cfg.trainer.max_steps)
-    return sum(int(stage_config(job.cfg, o).trainer.max_steps) for o in stages.values())
+    steps = 0
+    for overrides in stages.values():
+        stage = stage_config(job.cfg, overrides)
+        if counted is not None and stage.mode in SHARED_MODES:
+            key = config_hash(stage)
+            shared = runs.Run(stage, job.stored.path.parent / key, job.stored.records)
+            if key in counted or shared.finished_dir() is not None:
+                continue
+            counted.add(key)
+        steps += int(stage.trainer.max_steps)
+    return steps
 
 
 def job_family(cfg: DictConfig) -> str:
@@ -277,19 +293,20 @@ def planned_time(todo: list[Job], times: StepTimes) -> str:
     each run's steps at the median step time of the same job at other budgets or seeds,
     else of the same network on the same data (another mode or recipe), else of every
     timed run; without a time when no run is timed."""
-    steps = sum(planned_steps(j) for j in todo)
-    plan = f"planned: {len(todo)} runs, {steps} training steps"
+    counted: set[str] = set()
+    todo_steps = [planned_steps(j, counted) for j in todo]  # a shared stage once
+    plan = f"planned: {len(todo)} runs, {sum(todo_steps)} training steps"
     every = times.every()
     if not every:
         return plan + " (no finished run to time a step by yet)"
     fallback = statistics.median(every)
     seconds, same_job, same_network = 0.0, 0, 0
-    for j in todo:
+    for j, steps in zip(todo, todo_steps):
         own = times.by_job.get(job_family(j.cfg))
         network = None if own else times.by_network.get(network_family(j.cfg))
         same_job += own is not None
         same_network += network is not None
-        seconds += planned_steps(j) * statistics.median(own or network or [fallback])
+        seconds += steps * statistics.median(own or network or [fallback])
     return (
         f"{plan}: about {format_duration(seconds)} of training, evaluation not included "
         f"({same_job} of {len(todo)} runs timed by the same job at another budget or seed, "
