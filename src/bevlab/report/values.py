@@ -237,10 +237,10 @@ def plateau(out: RowValues, row: Row, jobs: list[Job]) -> None:
     stage = row.prefix.removesuffix("/val") if row.prefix.endswith("/val") else None
     cfg = jobs[0].cfg if jobs else None
     if cfg is not None and (row.prefix == "val" or stage in (cfg.get("stages") or {})):
+        own = cfg if stage is None else stage_job(cfg, stage)  # the config the row's runs train
         stored = jobs[0].stored
-        ladder = Ladder.of(cfg, stored.path.parent, stored.records, stage)
-        budget = (cfg if stage is None else stage_job(cfg, stage)).trainer.max_steps
-        out.ladder = ladder.step_from(int(budget))
+        ladder = Ladder.of(own, stored.path.parent, stored.records)
+        out.ladder = ladder.step_from(int(own.trainer.max_steps))
     if row.prefix.endswith("val"):
         key = row.prefix.removesuffix("val") + "curve/last_quarter_gain"
     elif row.prefix.startswith("viewpoint/"):
