@@ -85,6 +85,17 @@ def run_entry(entry: str, args: list[str], monkeypatch, capsys) -> tuple[int, st
     return code, captured.err, captured.out
 
 
+def twin_sources(tmp_path):
+    """The report's data sources with no real dataset present (under ``tmp_path``): each
+    thesis dataset's synthetic twin, and the synthetic world's own study."""
+    from bevlab.report import matrix
+
+    return {
+        d: matrix.data_source(d, (f"paths.data_dir={tmp_path}/none",))
+        for d in ("nuscenes", "kitti360", "vssim", "synthetic_nuscenes")
+    }
+
+
 def finished_run(cfg, steps, seed, per_seq_iou, minutes=1.0, ipm=None):
     """A hand-made finished run of ``cfg`` at ``steps``/``seed`` in its run store (a budget
     ladder's rung, ``report.ladder``): one class, each sequence's counts

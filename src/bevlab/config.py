@@ -1,5 +1,5 @@
-"""Config helpers: OmegaConf resolvers used by ``bevlab/conf``, the run key and the
-run-directory check."""
+"""Config helpers: OmegaConf resolvers used by ``bevlab/conf``, the run key, the
+run-directory check and the check of an integer setting."""
 
 from __future__ import annotations
 
@@ -129,3 +129,13 @@ def check_same_run(cfg: DictConfig, saved: Path) -> None:
             f"{saved.parent}: holds a run of another configuration (differs in {diff}); "
             f"delete the folder to start over, or change an override to get a new run directory"
         )
+
+
+def check_integer(key: str, value, least: int, optional: bool = False) -> None:
+    """ValueError naming the config ``key`` unless ``value`` is an integer (not a bool)
+    >= ``least``, or None when ``optional`` (null: the setting's "all" or "off")."""
+    if optional and value is None:
+        return
+    if not isinstance(value, int) or isinstance(value, bool) or value < least:
+        expected = f"an integer >= {least}" + (" or null" if optional else "")
+        raise ValueError(f"{key}: expected {expected}, got {value!r}")

@@ -10,8 +10,7 @@ from bevlab.report.budgets import QUICK, Budget
 from bevlab.report.ladder import stage_job
 from bevlab.report.tables import Run
 from bevlab.sweep.trial import compose_train
-from tests.helpers import finished_run
-from tests.report.test_report import _sources
+from tests.helpers import finished_run, twin_sources
 
 
 def test_each_run_and_recipe_stage_gets_its_kinds_budget():
@@ -38,7 +37,7 @@ def test_each_run_and_recipe_stage_gets_its_kinds_budget():
 
 
 def test_quick_matrix_trains_each_kind_for_its_budget(tmp_path):
-    sources = _sources(tmp_path)
+    sources = twin_sources(tmp_path)
     chosen = [tables.by_id("motion"), tables.by_id("3.1"), tables.by_id("3.6")]
     out = (f"paths.output_dir={tmp_path}/out",)
     jobs = matrix.plan(chosen, "quick", sources, out)
@@ -67,7 +66,7 @@ def test_quick_matrix_trains_each_kind_for_its_budget(tmp_path):
 
 def test_every_run_of_the_quick_matrix_trains_its_kinds_budget(tmp_path):
     own = compose_train(["profile=quick"]).trainer.max_steps  # a kind without a budget's
-    for j in matrix.plan(list(tables.TABLES), "quick", _sources(tmp_path)).values():
+    for j in matrix.plan(list(tables.TABLES), "quick", twin_sources(tmp_path)).values():
         stages = j.cfg.get("stages") or {}
         for part in [stage_config(j.cfg, o) for o in stages.values()] or [j.cfg]:
             assert part.trainer.max_steps == (QUICK[part.mode].steps or own), (j.name, part.mode)

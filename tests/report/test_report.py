@@ -10,12 +10,12 @@ from omegaconf import OmegaConf
 
 from bevlab import runs
 from bevlab.config import config_hash, result_defining
-from bevlab.jobs import stage_config
+from bevlab.jobs import recipe_stages, shared_checkpoint, stage_config
 from bevlab.report import matrix, tables, trends, values
 from bevlab.report.__main__ import main
 from bevlab.report.stats import verdict
 from bevlab.report.tables import Run, Table
-from tests.helpers import smoke_cache, smoke_config
+from tests.helpers import smoke_cache, smoke_config, twin_sources
 
 ALL = [*tables.TABLES, tables.COMPUTE]
 
@@ -94,15 +94,8 @@ def test_pose_noise_rows_combine_translation_and_rotation(tmp_path):
     assert cfg.dataset.multilabel  # Table 3.11 is on nuScenes
 
 
-def _sources(tmp_path):
-    return {
-        d: matrix.data_source(d, (f"paths.data_dir={tmp_path}/none",))
-        for d in ("nuscenes", "kitti360", "vssim", "synthetic_nuscenes")
-    }
-
-
 def test_plan_shares_runs_and_uses_the_synthetic_twin_without_data(tmp_path):
-    sources = _sources(tmp_path)
+    sources = twin_sources(tmp_path)
     assert sources["nuscenes"].overrides == ("dataset=synthetic_nuscenes",)
     assert "no nuScenes at" in sources["nuscenes"].caption
     jobs = matrix.plan(ALL, "smoke", sources, (f"paths.output_dir={tmp_path}/out",))
@@ -405,7 +398,7 @@ def test_a_run_with_bad_metrics_is_trained_again_to_the_same_tables(tmp_path, ca
 
 
 def test_a_failed_run_is_reported_and_the_matrix_goes_on(tmp_path):
-    sources = _sources(tmp_path)
+    sources = twin_sources(tmp_path)
     extra = (f"paths.output_dir={tmp_path}/out", f"paths.cache_dir={smoke_cache()}")
     jobs = matrix.plan([tables.by_id("3.8")], "smoke", sources, extra)
     bad = jobs[Run("seq_t")]
@@ -511,7 +504,7 @@ def test_the_matrix_prints_its_planned_time_before_it_starts(tmp_path):
     store, records = tmp_path / "runs", tmp_path / "records"
 
     def job(cfg, metrics=None, where=store):
-        c = OmegaConf.create({"seed": 0, **cfg})
+        c = OmegaConf.create({"seed": 0, "paths": {"output_dir": str(tmp_path)}, **cfg})
         d = where / config_hash(c)
         d.mkdir(parents=True)
         if metrics:
@@ -560,3 +553,13 @@ def test_the_matrix_prints_its_planned_time_before_it_starts(tmp_path):
     assert matrix.planned_time(todo, matrix.StepTimes()).startswith(
         "planned: 4 runs, 1600 training steps"
     )
+    # after a density field, the RendBEV stage's key holds the field's checkpoint, as it
+    # trains (jobs.recipe_stages): once that stage has finished, it is not planned
+    bts = job({"model": {"name": "h"}, "trainer": {"max_steps": 50}, "stages": {
+               "field": {"mode": "density"}, "pretrain": {"mode": "rendbev"},
+               "finetune": {"mode": "finetune", "trainer.max_steps": 20}}})  # fmt: skip
+    assert matrix.planned_steps(bts, set()) == 120
+    (_, field), (_, pretrain), _ = recipe_stages(bts.cfg)
+    assert pretrain.renderer.density.checkpoint == str(shared_checkpoint(field))
+    job(OmegaConf.to_container(pretrain), timed(4.0) | {"step": 50})  # finished
+    assert matrix.planned_steps(bts, set()) == 70

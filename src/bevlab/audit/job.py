@@ -29,9 +29,10 @@ from bevlab.audit.agreement import (
 from bevlab.audit.coverage import labelled_pixels, observed_cells, true_cells, used_pixels
 from bevlab.audit.landing import LandingCounts, cell_values, target_points
 from bevlab.audit.optimum import fit_free_logits
+from bevlab.config import check_integer
 from bevlab.data.collate import collate
 from bevlab.data.frames import TargetConfig
-from bevlab.jobs import Job, check_job, estimate_class_weights, shared_stage_dir, stage_config
+from bevlab.jobs import Job, check_job, estimate_class_weights, shared_checkpoint, stage_config
 from bevlab.metrics import MaskedIoU
 from bevlab.models.baselines import LabelFreeBaselines
 from bevlab.world.schemes import IGNORE
@@ -58,7 +59,7 @@ def rendering_stage(cfg: DictConfig) -> DictConfig:
         if fields and OmegaConf.select(stage, "renderer.density.checkpoint") is None:
             field = stage_config(cfg, fields[0])
             field.pop("audit", None)  # the training's config, without the audit's block
-            ckpt = shared_stage_dir(field) / "checkpoints" / "last.ckpt"
+            ckpt = shared_checkpoint(field)
             if not ckpt.is_file():
                 raise ValueError(
                     f"renderer.density.checkpoint: the recipe's density field is not trained "
@@ -96,9 +97,7 @@ def run_audit(cfg: DictConfig, out_dir: Path, progress: bool = True) -> dict:
     content of audit.json); the class weights the loss uses are saved in ``out_dir``."""
     a = cfg.audit
     for key, least in (("samples", 1), ("optimum_samples", 1), ("optimum_steps", 0)):
-        value = a[key]
-        if not isinstance(value, int) or isinstance(value, bool) or value < least:
-            raise ValueError(f"audit.{key}: expected an integer >= {least}, got {value!r}")
+        check_integer(f"audit.{key}", a[key], least)
     stage = rendering_stage(cfg)
     job = check_job(stage, network=False)
     supervision = job.supervision

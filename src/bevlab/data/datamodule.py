@@ -13,6 +13,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader
 
+from bevlab.config import check_integer
 from bevlab.data.collate import collate
 from bevlab.data.frames import TargetConfig
 from bevlab.data.sampler import EpochShuffleSampler
@@ -60,8 +61,11 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
         self.grid = grid
         if mode not in MODES:
             raise ValueError(f"mode: expected one of {MODES}, got '{mode}'")
-        if batch_size < 1:
-            raise ValueError(f"data.batch_size: expected >= 1, got {batch_size}")
+        check_integer("data.batch_size", batch_size, 1)
+        check_integer("data.num_workers", num_workers, 0)
+        # null: the whole split (0 meant that, silently, once)
+        check_integer("data.max_val_samples", max_val_samples, 1, optional=True)
+        check_integer("data.curve_samples", curve_samples, 1, optional=True)
         self.mode, self.target_images = mode, target_images
         self.label_free = mode in ("rendbev", "density")  # training sees no BEV label
         self.targets = TargetConfig(**(targets or {}))
@@ -69,13 +73,6 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
         self.fraction, self.fraction_rule = label_fraction, fraction_rule
         self.batch_size, self.num_workers = batch_size, num_workers
         self.seed, self.max_val_samples, self.on_error = seed, max_val_samples, on_error
-        if max_val_samples is not None and max_val_samples < 1:
-            raise ValueError(
-                f"data.max_val_samples: expected an integer >= 1 or null (the whole split), "
-                f"got {max_val_samples}"
-            )
-        if curve_samples is not None and curve_samples < 1:
-            raise ValueError(f"data.curve_samples: expected an integer >= 1, got {curve_samples}")
         self.curve_samples = curve_samples
         self._resume_at: tuple[int, int] | None = None  # (epoch, samples consumed) of a resume
 

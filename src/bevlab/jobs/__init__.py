@@ -16,10 +16,18 @@ from bevlab.jobs.evaluation import evaluate, evaluate_job, flat_metrics, predict
 from bevlab.jobs.fit import estimate_class_weights, train_stage
 from bevlab.jobs.job import Job, build_job
 from bevlab.jobs.records import environment, peak_memory
-from bevlab.jobs.stages import shared_stage_dir, stage_config, train
+from bevlab.jobs.stages import (
+    SHARED_MODES,
+    recipe_stages,
+    shared_checkpoint,
+    shared_stage_dir,
+    stage_config,
+    train,
+)
 from bevlab.jobs.trainers import configure_process
 
 __all__ = [
+    "SHARED_MODES",
     "Job",
     "build_job",
     "check_job",
@@ -31,6 +39,8 @@ __all__ = [
     "flat_metrics",
     "peak_memory",
     "predict",
+    "recipe_stages",
+    "shared_checkpoint",
     "shared_stage_dir",
     "stage_config",
     "train",

@@ -8,9 +8,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from bevlab.config import check_integer
 from bevlab.data.datamodule import MODES
-from bevlab.data.frames import TargetConfig
-from bevlab.data.splits import check_label_fraction
 from bevlab.jobs.job import Job, build_job
 
 # what the class weights are counted on (loss.count_on; bevlab.jobs.fit.training_targets)
@@ -29,26 +28,13 @@ def check_job(cfg: DictConfig, *, untrained: bool = False, network: bool = True)
             f"model={group}: a non-learned baseline has nothing to train; "
             f"evaluate it with 'bevlab-eval model={group}'"
         )
-    for key, least, optional in (
-        ("trainer.max_steps", 1, False),
-        ("trainer.ckpt_every", 1, False),
-        ("data.batch_size", 1, False),
-        ("data.num_workers", 0, False),
-        ("seed", 0, False),
-        ("data.max_val_samples", 1, True),  # null: the whole split (0 meant that, silently)
-        ("data.curve_samples", 1, True),
-    ):
-        value = OmegaConf.select(cfg, key)
-        if optional and value is None:
-            continue
-        if not isinstance(value, int) or isinstance(value, bool) or value < least:
-            expected = f"an integer >= {least}" + (" or null" if optional else "")
-            raise ValueError(f"{key}: expected {expected}, got {value!r}")
+    # the datamodule checks its own (data.batch_size, num_workers, max_val_samples,
+    # curve_samples, the targets, the label fraction) when build_job builds it
+    for key, least in (("trainer.max_steps", 1), ("trainer.ckpt_every", 1), ("seed", 0)):
+        check_integer(key, OmegaConf.select(cfg, key), least)
     lr = OmegaConf.select(cfg, "optim.optimizer.lr")
     if lr is not None and (isinstance(lr, bool) or not isinstance(lr, (int, float)) or lr <= 0):
         raise ValueError(f"optim.optimizer.lr: expected a learning rate > 0, got {lr!r}")
-    TargetConfig(**OmegaConf.to_container(cfg.ablation.targets, resolve=True))  # type: ignore[arg-type]
-    check_label_fraction(cfg.ablation.label_fraction)
     for key, allowed in (
         ("data.on_error", ("stop", "skip")),
         ("trainer.on_nonfinite", ("stop", "skip")),

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
@@ -23,6 +24,9 @@ from bevlab.results import read_metrics
 from bevlab.runs import Run, store_root
 
 log = logging.getLogger(__name__)
+# a recipe's stages of these modes are runs of their own, shared by every recipe whose
+# stage computes the same: a density field, a RendBEV pretraining
+SHARED_MODES = ("density", "rendbev")
 
 
 def train(cfg: DictConfig, run_dir: Path | None = None, callbacks: list | None = None) -> dict:
@@ -66,29 +70,39 @@ def train_branches(cfg: DictConfig, stem_dir: Path) -> None:
         train(branch.cfg)
 
 
+def recipe_stages(cfg: DictConfig) -> Iterator[tuple[str, DictConfig]]:
+    """Each stage of the recipe ``cfg`` (name, config) as ``train_recipe`` trains it: its
+    ``stage_config``, and after a density stage, that field (its ``last.ckpt`` where
+    ``train_shared_stage`` trains it) as ``renderer.density.checkpoint`` of the later
+    stages, unless the recipe's pretraining is given by path (``pretrained_ckpt``: no
+    field is trained)."""
+    field_ckpt = None
+    for name, overrides in cfg.stages.items():
+        stage = stage_config(cfg, overrides)
+        if field_ckpt is not None:
+            OmegaConf.update(stage, "renderer.density.checkpoint", field_ckpt)
+        if stage.mode == "density" and not cfg.get("pretrained_ckpt"):
+            field_ckpt = str(shared_checkpoint(stage))
+        yield name, stage
+
+
 def train_recipe(cfg: DictConfig, run_dir: Path, callbacks: list | None = None) -> dict:
     """The stages of a checked recipe, one after the other (see ``train``)."""
     ckpt = cfg.get("pretrained_ckpt")
-    field_ckpt = None  # a density stage's field, for the volumetric renderer of later stages
     metrics: dict = {}
     counts: dict = {}  # counts.json: each stage's under <stage>/, the last one's also bare
     last_counts: dict = {}
     done: dict = {}  # the metrics of the last stage that ran
     stage_dirs: dict[str, str] = {}  # written to stages.json: where each stage trained
-    for name, overrides in cfg.stages.items():
-        stage = stage_config(cfg, overrides)
-        if field_ckpt is not None:
-            OmegaConf.update(stage, "renderer.density.checkpoint", field_ckpt)
-        if stage.mode == "density":
-            if ckpt:
-                continue  # the pretraining given by path needs no field
-            field_ckpt, done, stage_dir = train_shared_stage(stage)
-            metrics.update(stage_metrics(name, done))
-        elif stage.mode == "rendbev":
-            if ckpt:
-                stage_dirs[name] = os.path.relpath(Path(ckpt).parent.parent, run_dir.parent)
-                continue  # pretraining given by path
-            ckpt, done, stage_dir = train_shared_stage(stage)
+    for name, stage in recipe_stages(cfg):
+        if stage.mode in SHARED_MODES:
+            if ckpt:  # the pretraining given by path (it needs no field)
+                if stage.mode == "rendbev":
+                    stage_dirs[name] = os.path.relpath(Path(ckpt).parent.parent, run_dir.parent)
+                continue
+            last, done, stage_dir = train_shared_stage(stage)
+            if stage.mode == "rendbev":
+                ckpt = last
             metrics.update(stage_metrics(name, done))
         else:
             if stage.mode == "finetune":
@@ -121,12 +135,16 @@ def shared_stage_dir(stage: DictConfig) -> Path:
     return store_root(stage) / config_hash(stage)
 
 
+def shared_checkpoint(stage: DictConfig) -> Path:
+    """The last checkpoint of a stage that recipes share, which later stages start from."""
+    return shared_stage_dir(stage) / "checkpoints" / "last.ckpt"
+
+
 def train_shared_stage(stage: DictConfig) -> tuple[str, dict, Path]:
     """Train a stage that recipes share as a run of its own key (``shared_stage_dir``;
     waiting for a process training it already), unless it finished there; returns its
     last checkpoint, its metrics and its directory."""
-    run = Run(stage, shared_stage_dir(stage))
-    last = run.path / "checkpoints" / "last.ckpt"
+    run, last = Run(stage, shared_stage_dir(stage)), shared_checkpoint(stage)
     with run.claim(wait=True):
         problem = run.problem()
         if problem is None and not last.is_file():

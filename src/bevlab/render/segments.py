@@ -19,6 +19,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from bevlab.config import check_integer
+
 REDUCTIONS = ("mean", "max")
 
 
@@ -49,10 +51,7 @@ class ObjectSegments(nn.Module):
             )
         if any(float(v) < 0 for v in extent_m.values()):
             raise ValueError(f"renderer.segments.extent_m: expected metres >= 0, got {extent_m}")
-        if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
-            raise ValueError(
-                f"renderer.segments.samples: expected an integer >= 1, got {samples!r}"
-            )
+        check_integer("renderer.segments.samples", samples, 1)
         if reduce not in REDUCTIONS:
             raise ValueError(
                 f"renderer.segments.reduce: expected one of {REDUCTIONS}, got '{reduce}'"

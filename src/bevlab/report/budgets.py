@@ -38,11 +38,12 @@ class Budget:
 NUSCENES_5PCT = ("+experiment=nuscenes_5pct", "dataset=synthetic_nuscenes")
 # Each kind: its least converged budget, else its longest rung on 2 seeds, in the SkyEye
 # ladders on world v3 (docs/performance.md, "Ladder runs so far"; ``verdict_lines``
-# prints what the ladders say now). The fine-tune ladder is the recipe's at N steps a
-# stage (pretraining and fine-tuning alike); the matrix fine-tunes its pretraining of
-# the rendbev budget.
+# prints what the ladders say now): RendBEV's 1000 -> 2000 steps gain +0.51 (+0.16..+0.83)
+# on 2 seeds, so its budget is its 2000-step rung. The fine-tune ladder is the recipe's at
+# N steps a stage (pretraining and fine-tuning alike); the matrix fine-tunes its
+# pretraining of the rendbev budget.
 QUICK: dict[str, Budget] = {
-    "rendbev": Budget(1000, NUSCENES_5PCT, "pretrain"),
+    "rendbev": Budget(2000, NUSCENES_5PCT, "pretrain"),
     "finetune": Budget(500, NUSCENES_5PCT),
     "supervised": Budget(1000, ("+experiment=nuscenes_5pct_scratch", "dataset=synthetic_nuscenes")),
     "density": Budget(None, note="no ladder: a density field has no val IoU"),

@@ -35,7 +35,7 @@ from bevlab.config import config_hash, result_defining, short_hash
 from bevlab.console import format_duration
 from bevlab.formats.files import atomic_write_bytes
 from bevlab.jobs import environment
-from bevlab.jobs.stages import stage_config
+from bevlab.jobs.stages import SHARED_MODES, recipe_stages, shared_stage_dir
 from bevlab.lifetime import die_with_parent
 from bevlab.report.budgets import budget_overrides
 from bevlab.report.ladder import at_budget
@@ -208,9 +208,6 @@ def log_tail(job: Job, lines: int = 6) -> str:
     return "\n".join(f.read_text(errors="replace").splitlines()[-lines:])
 
 
-SHARED_MODES = ("rendbev", "density")  # a recipe's stages of these modes are runs of their own
-
-
 def planned_steps(job: Job, counted: set[str] | None = None) -> int:
     """The training steps of a job: its ``trainer.max_steps``, or its stages' (each stage
     may set its own). With ``counted`` (the run keys of the shared stages planned so far,
@@ -220,11 +217,10 @@ def planned_steps(job: Job, counted: set[str] | None = None) -> int:
     if not stages:
         return int(job.cfg.trainer.max_steps)
     steps = 0
-    for overrides in stages.values():
-        stage = stage_config(job.cfg, overrides)
+    for _, stage in recipe_stages(job.cfg):
         if counted is not None and stage.mode in SHARED_MODES:
-            key = config_hash(stage)
-            shared = runs.Run(stage, job.stored.path.parent / key, job.stored.records)
+            shared = runs.Run(stage, shared_stage_dir(stage), job.stored.records)
+            key = shared.key
             if key in counted or shared.finished_dir() is not None:
                 continue
             counted.add(key)
