@@ -9,6 +9,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from bevlab import runs
+from bevlab.jobs import shared_checkpoint
 from bevlab.report import ladder
 from tests.helpers import finished_run
 
@@ -178,3 +179,7 @@ def test_a_recipe_stage_has_the_ladder_of_its_own_runs(tmp_path):
     assert ladder.Ladder.of(recipe).rungs == []  # the recipe itself never finished
     with pytest.raises(ValueError, match="stage 'field' not in the job's stages"):
         ladder.Ladder.of(recipe, stage="field")
+    # after a density field, the stage trains (and is keyed) with that field's checkpoint
+    recipe.stages = {"field": {"mode": "density"}, **recipe.stages}
+    field, pretrain = ladder.stage_job(recipe, "field"), ladder.stage_job(recipe, "pretrain")
+    assert pretrain.renderer.density.checkpoint == str(shared_checkpoint(field))

@@ -36,7 +36,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from bevlab import runs
 from bevlab.config import config_hash
-from bevlab.jobs.stages import stage_config
+from bevlab.jobs.stages import recipe_stages
 from bevlab.metrics import prefix_counts, read_counts
 from bevlab.report.stats import (
     MIN_CELLS,
@@ -104,13 +104,13 @@ def at_budget(cfg: DictConfig, steps: int, seed: int) -> DictConfig:
 
 
 def stage_job(cfg: DictConfig, stage: str) -> DictConfig:
-    """The config that stage ``stage`` of the recipe ``cfg`` trains (its own run when the
-    recipes share it: a RendBEV pretraining, a density field); ValueError naming the
-    stages when ``cfg`` has no such stage."""
+    """The config that stage ``stage`` of the recipe ``cfg`` trains (``recipe_stages``: its
+    own run when the recipes share it, a RendBEV pretraining, a density field);
+    ValueError naming the stages when ``cfg`` has no such stage."""
     stages = cfg.get("stages") or {}
     if stage not in stages:
         raise ValueError(f"ladder: stage '{stage}' not in the job's stages {list(stages)}")
-    return stage_config(cfg, stages[stage])
+    return dict(recipe_stages(cfg))[stage]
 
 
 def read_rung(

@@ -35,7 +35,7 @@ from bevlab.config import config_hash, result_defining, short_hash
 from bevlab.console import format_duration
 from bevlab.formats.files import atomic_write_bytes
 from bevlab.jobs import environment
-from bevlab.jobs.stages import SHARED_MODES, recipe_stages, shared_stage_dir
+from bevlab.jobs.stages import SHARED_MODES, recipe_stages
 from bevlab.lifetime import die_with_parent
 from bevlab.report.budgets import budget_overrides
 from bevlab.report.ladder import at_budget
@@ -219,7 +219,7 @@ def planned_steps(job: Job, counted: set[str] | None = None) -> int:
     steps = 0
     for _, stage in recipe_stages(job.cfg):
         if counted is not None and stage.mode in SHARED_MODES:
-            shared = runs.Run(stage, shared_stage_dir(stage), job.stored.records)
+            shared = runs.Run.of(stage, job.stored.records)  # where train_recipe trains it
             key = shared.key
             if key in counted or shared.finished_dir() is not None:
                 continue
