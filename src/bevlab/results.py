@@ -14,7 +14,7 @@ import json
 import math
 from pathlib import Path
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 HEADLINE = ("val/mIoU", "val/depth/abs_rel")  # a BEV run's, a density field's
 
@@ -25,10 +25,15 @@ class BadMetrics(ValueError):
 
 def final_step(cfg: DictConfig) -> int:
     """The step a finished run of ``cfg`` reached: ``trainer.max_steps``, or that of its
-    last stage (a stage may override it)."""
+    last stage where the stage's overrides set it (a dotted key, or nested as
+    ``++stages.<name>.trainer.max_steps=N`` writes it)."""
     stages = cfg.get("stages")
-    last = dict(list(stages.values())[-1]) if stages else {}
-    return int(last.get("trainer.max_steps", cfg.trainer.max_steps))
+    if stages:
+        last = stages[list(stages)[-1]]
+        steps = last.get("trainer.max_steps", OmegaConf.select(last, "trainer.max_steps"))
+        if steps is not None:
+            return int(steps)
+    return int(cfg.trainer.max_steps)
 
 
 def problems(data, expected_step: int | None = None) -> list[str]:

@@ -74,9 +74,11 @@ def test_every_run_of_the_quick_matrix_trains_its_kinds_budget(tmp_path):
 
 def test_verdicts_read_each_budgets_ladder(tmp_path):
     job = ("+experiment=nuscenes_5pct_scratch", "profile=smoke", f"paths.output_dir={tmp_path}")
+    recipe_job = ("+experiment=nuscenes_5pct", *job[1:])
     kinds = {
         "supervised": Budget(100, job),
-        "rendbev": Budget(100, ("+experiment=nuscenes_5pct", *job[1:]), "pretrain"),
+        "rendbev": Budget(100, recipe_job, "pretrain"),
+        "finetune": Budget(50, recipe_job),
         "density": Budget(None, note="no ladder: a density field has no val IoU"),
     }
     scratch = compose_train(list(job))
@@ -86,8 +88,20 @@ def test_verdicts_read_each_budgets_ladder(tmp_path):
     pretrain = stage_job(compose_train(list(kinds["rendbev"].ladder)), "pretrain")
     finished_run(pretrain, 100, 0, [0.40, 0.41, 0.39])
     finished_run(pretrain, 200, 0, [0.50, 0.51, 0.49])  # the recipe's stage, one seed
+    # the fine-tune ladder is the recipe as the matrix trains it: its fine-tuning at 50 and
+    # 100 steps, its pretraining at the rendbev budget in both (not at N as well)
+    recipe = compose_train(
+        [*recipe_job, *budgets.budget_overrides(compose_train(list(recipe_job)), kinds)]
+    )
+    for seed in (0, 1):
+        finished_run(recipe, 50, seed, [0.30, 0.31, 0.29])
+        finished_run(recipe, 100, seed, [0.40, 0.41, 0.39])
     lines = budgets.verdict_lines(kinds, records=None)
     assert lines[2].startswith("| supervised | 100 |") and "converged: 2N gains +0.10" in lines[2]
     assert ", 2 seeds |" in lines[2]
     assert "(stage pretrain)" in lines[3] and "1 seed | climbing: 2N gains +10.00" in lines[3]
-    assert lines[4] == "| density | the profile's | | | no ladder: a density field has no val IoU |"
+    assert (
+        lines[4].startswith("| finetune | 50 |")
+        and "2 seeds | climbing: 2N gains +10.00" in lines[4]
+    )
+    assert lines[5] == "| density | the profile's | | | no ladder: a density field has no val IoU |"

@@ -9,8 +9,9 @@ import pytest
 from omegaconf import OmegaConf
 
 from bevlab import runs
-from bevlab.jobs import shared_checkpoint
+from bevlab.jobs import shared_checkpoint, stage_config
 from bevlab.report import ladder
+from bevlab.results import final_step
 from tests.helpers import finished_run
 
 
@@ -161,6 +162,33 @@ def test_a_run_ends_with_its_ladder_or_says_why_it_has_none(tmp_path):
     run.save_config()
     (line,) = ladder.job_lines(density, records=None)
     assert line.startswith("no budget ladder: ") and "no 'val' counts" in line
+
+
+@pytest.mark.parametrize("dotted", [False, True])
+def test_a_recipe_whose_last_stage_has_its_own_budget_varies_that_one(tmp_path, dotted):
+    """A recipe as the quick matrix trains it (``++stages.<name>.trainer.max_steps``): its
+    ladder varies the last stage's budget, the earlier stages' held, so its rungs are the
+    matrix's runs; without a stage budget, ``trainer.max_steps`` (every stage's)."""
+    recipe = _cfg(tmp_path)
+    recipe.mode = "rendbev"
+    finetune = {"trainer.max_steps": 50} if dotted else {"trainer": {"max_steps": 50}}
+    recipe.stages = {
+        "pretrain": {"mode": "rendbev", "trainer": {"max_steps": 300}},
+        "finetune": {"mode": "finetune", **finetune},
+    }
+    assert final_step(recipe) == 50  # the step its finished run's metrics.json holds
+    c = ladder.at_budget(recipe, 100, 1)
+    steps = {k: stage_config(c, o).trainer.max_steps for k, o in c.stages.items()}
+    assert steps == {"pretrain": 300, "finetune": 100} and c.seed == 1
+    assert c.trainer.max_steps == recipe.trainer.max_steps
+    assert ladder.at_budget(c, 50, 0) == ladder.at_budget(recipe, 50, 0)  # the same run key
+    finished_run(recipe, 50, 0, [0.3])
+    finished_run(recipe, 100, 0, [0.4])
+    assert [r.steps for r in ladder.Ladder.of(recipe).rungs] == [50, 100]
+    del recipe.stages.finetune[next(iter(finetune))]
+    c = ladder.at_budget(recipe, 100, 0)
+    assert final_step(c) == c.trainer.max_steps == 100
+    assert stage_config(c, c.stages.pretrain).trainer.max_steps == 300
 
 
 def test_a_recipe_stage_has_the_ladder_of_its_own_runs(tmp_path):

@@ -15,6 +15,7 @@ from bevlab.report import matrix, tables, trends, values
 from bevlab.report.__main__ import main
 from bevlab.report.stats import verdict
 from bevlab.report.tables import Run, Table
+from bevlab.sweep.trial import compose_train
 from tests.helpers import smoke_cache, smoke_config, twin_sources
 
 ALL = [*tables.TABLES, tables.COMPUTE]
@@ -341,6 +342,12 @@ def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
     figs = ("label_fraction.png", "viewpoints.png", "qualitative.png")
     for fig in (*figs, "learning_curves_3_1.png", "learning_curves_4_2.png"):
         assert (tmp_path / "reports" / "smoke" / fig).stat().st_size > 1000
+    # the runs table names each run by the command that trains it under its run key
+    rows = [r for r in md.split("## Runs")[1].splitlines() if "`bevlab-train " in r]
+    assert len(rows) == 2
+    for row in rows:
+        command, directory = row.split("`")[1], row.strip(" |").rsplit("| ", 1)[1]
+        assert directory.endswith(config_hash(compose_train(command.split()[1:])))
     # each run's peak memory is its own (its metrics.json), not this process' at the fork
     records = list((tmp_path / "out").rglob("report_run.json"))
     assert len(records) == 2

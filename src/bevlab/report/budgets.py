@@ -39,9 +39,11 @@ NUSCENES_5PCT = ("+experiment=nuscenes_5pct", "dataset=synthetic_nuscenes")
 # Each kind: its least converged budget, else its longest rung on 2 seeds, in the SkyEye
 # ladders on world v3 (docs/performance.md, "Ladder runs so far"; ``verdict_lines``
 # prints what the ladders say now): RendBEV's 1000 -> 2000 steps gain +0.51 (+0.16..+0.83)
-# on 2 seeds, so its budget is its 2000-step rung. The fine-tune ladder is the recipe's at
-# N steps a stage (pretraining and fine-tuning alike); the matrix fine-tunes its
-# pretraining of the rendbev budget.
+# on 2 seeds, so its budget is its 2000-step rung. Each ladder is the job as the matrix
+# trains it (every stage at its kind's budget): the fine-tune ladder varies the fine-tuning
+# of the pretraining of the rendbev budget. Fine-tuning's 500 was set when both stages were
+# at N (500 -> 1000 steps a stage: 16.79 -> 16.78); that ladder's 1000-step fine-tuning of the
+# 2000-step pretraining is not trained yet.
 QUICK: dict[str, Budget] = {
     "rendbev": Budget(2000, NUSCENES_5PCT, "pretrain"),
     "finetune": Budget(500, NUSCENES_5PCT),
@@ -87,6 +89,8 @@ def verdict_lines(
             out.append(f"| {kind} | the profile's | | | {b.note} |")
             continue
         cfg = compose_train(list(b.ladder))
+        # as the quick matrix trains it: each stage at its kind's budget
+        cfg = compose_train([*b.ladder, *budget_overrides(cfg, budgets)])
         if b.stage is not None:
             cfg = stage_job(cfg, b.stage)
         step = Ladder.of(at_budget(cfg, b.steps, 0), records=records).step_from(b.steps)

@@ -1,7 +1,8 @@
 """Budget ladders (issue 38): is a run converged, and how long does it take to get there?
 
 A ladder is one training configuration at budgets N, 2N, 4N, ... (``trainer.max_steps``,
-each run on its own schedule, not a truncated longer run) and seeds 0, 1, ..., read from
+or a recipe's last stage's own, the earlier stages' held: ``at_budget``; each run on its
+own schedule, not a truncated longer run) and seeds 0, 1, ..., read from
 the run store or the exported records (``runs.Run``); nothing is trained here. A rung's
 value is the whole-val mean IoU (points) over the classes with enough valid true cells
 (``stats.MIN_CELLS``), per seed, from its ``counts.json``. The gain of N -> 2N is paired:
@@ -46,6 +47,7 @@ from bevlab.report.stats import (
     seed_draws,
     sequence_draws,
 )
+from bevlab.results import final_step
 
 GAIN = 0.5  # points: 2N gains less than this ...
 UPPER = 1.0  # ... and the 90 % interval's upper end is below this: N is converged
@@ -96,9 +98,18 @@ class Step:
 
 
 def at_budget(cfg: DictConfig, steps: int, seed: int) -> DictConfig:
-    """``cfg`` with ``trainer.max_steps=steps`` and ``seed=seed`` (the ladder's runs)."""
+    """``cfg`` with ``seed=seed`` at ``steps``: the budget ``results.final_step`` reads, a
+    recipe's last stage's own ``trainer.max_steps`` where it sets one (the earlier stages'
+    held, as the quick matrix trains a recipe), else ``trainer.max_steps``."""
     c = copy.deepcopy(cfg)
-    OmegaConf.update(c, "trainer.max_steps", steps)
+    stages = c.get("stages")
+    last = stages[list(stages)[-1]] if stages else None
+    if last is not None and "trainer.max_steps" in last:  # a dotted key of its overrides
+        last["trainer.max_steps"] = steps
+    elif last is not None and OmegaConf.select(last, "trainer.max_steps") is not None:
+        OmegaConf.update(last, "trainer.max_steps", steps)
+    else:
+        OmegaConf.update(c, "trainer.max_steps", steps)
     OmegaConf.update(c, "seed", seed)
     return c
 
@@ -225,7 +236,7 @@ class Ladder:
         the recipe ``cfg`` (``stage_job``)."""
         if stage is not None:
             cfg = stage_job(cfg, stage)
-        base = int(cfg.trainer.max_steps)
+        base = final_step(cfg)
         budgets = sorted({int(round(base * f)) for f in FACTORS if base * f >= 1})
         store = runs.store_root(cfg) if store is None else store
         rungs = [r for b in budgets if (r := read_rung(cfg, b, store, records)) is not None]

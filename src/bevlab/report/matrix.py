@@ -88,6 +88,12 @@ class Job:
         return " ".join([f"+experiment={self.run.experiment}", *self.run.overrides])
 
     @property
+    def command(self) -> str:
+        """The command that trains the job as the matrix does (its data source's and budgets'
+        overrides included): a run launched by hand with it gets the matrix's run key."""
+        return " ".join(["bevlab-train", *self.overrides])
+
+    @property
     def run_dir(self) -> Path:
         """Where the run's result is read from: its directory in the store, or its exported
         record when only that holds one."""
@@ -189,7 +195,7 @@ def execute(job: Job) -> dict:
     # a child also counts this process' memory at the fork
     peaks = [v for k, v in (job.metrics() or {}).items() if k.endswith("peak_rss_mib")]
     rec = {
-        "command": " ".join(["bevlab-train", *job.overrides]),
+        "command": job.command,
         "returncode": returncode,
         "wall_time_s": round(time.time() - t0, 1),
         "peak_rss_mib": max(peaks) if peaks else None,

@@ -156,7 +156,7 @@ def compute_section(table: Table, rows: list[dict[str, str]]) -> str:
 
 
 def runs_section(jobs: dict[Run, Job], status: dict[Run, str]) -> str:
-    head = ["run", "tables", "status", "wall time", "peak RSS", "hardware", "directory"]
+    head = ["command", "tables", "status", "wall time", "peak RSS", "hardware", "directory"]
     body = []
     for j in jobs.values():
         rec = j.record() or {}
@@ -164,7 +164,7 @@ def runs_section(jobs: dict[Run, Job], status: dict[Run, str]) -> str:
         wall = rec.get("wall_time_s") or m.get("wall_time_s")
         body.append(
             [
-                f"`{j.name}`",
+                f"`{j.command}`",
                 ", ".join(j.tables),
                 status.get(j.run, "reused" if m else "not run"),
                 format_duration(wall) if wall else "",
