@@ -42,8 +42,9 @@ NUSCENES_5PCT = ("+experiment=nuscenes_5pct", "dataset=synthetic_nuscenes")
 # on 2 seeds, so its budget is its 2000-step rung. Each ladder is the job as the matrix
 # trains it (every stage at its kind's budget): the fine-tune ladder varies the fine-tuning
 # of the pretraining of the rendbev budget. Fine-tuning's 500 was set when both stages were
-# at N (500 -> 1000 steps a stage: 16.79 -> 16.78); that ladder's 1000-step fine-tuning of the
-# 2000-step pretraining is not trained yet.
+# at N (500 -> 1000 steps a stage: 16.79 -> 16.78); on its own ladder, from the 2000-step
+# pretraining, 1000 loses -0.60 (-0.96..-0.28) on one seed, as scratch's 2000 loses -0.69
+# (-0.94..-0.42) to its 1000: on 5 % of the labels both overfit; second seeds decide.
 QUICK: dict[str, Budget] = {
     "rendbev": Budget(2000, NUSCENES_5PCT, "pretrain"),
     "finetune": Budget(500, NUSCENES_5PCT),
