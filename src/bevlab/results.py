@@ -23,17 +23,24 @@ class BadMetrics(ValueError):
     pass
 
 
-def final_step(cfg: DictConfig) -> int:
-    """The step a finished run of ``cfg`` reached: ``trainer.max_steps``, or that of its
-    last stage where the stage's overrides set it (a dotted key, or nested as
-    ``++stages.<name>.trainer.max_steps=N`` writes it)."""
+def budget_node(cfg: DictConfig) -> tuple[DictConfig, str]:
+    """Where the budget of ``cfg``'s run is set, as (node, key): its last stage's own
+    ``trainer.max_steps`` where the stage's overrides set one (a dotted key, or nested as
+    ``++stages.<name>.trainer.max_steps=N`` writes it), else ``trainer.max_steps``."""
     stages = cfg.get("stages")
     if stages:
         last = stages[list(stages)[-1]]
-        steps = last.get("trainer.max_steps", OmegaConf.select(last, "trainer.max_steps"))
-        if steps is not None:
-            return int(steps)
-    return int(cfg.trainer.max_steps)
+        if last.get("trainer.max_steps") is not None:
+            return last, "trainer.max_steps"
+        if OmegaConf.select(last, "trainer.max_steps") is not None:
+            return last.trainer, "max_steps"
+    return cfg.trainer, "max_steps"
+
+
+def final_step(cfg: DictConfig) -> int:
+    """The step a finished run of ``cfg`` reached: its budget (``budget_node``)."""
+    node, key = budget_node(cfg)
+    return int(node[key])
 
 
 def problems(data, expected_step: int | None = None) -> list[str]:

@@ -47,7 +47,7 @@ from bevlab.report.stats import (
     seed_draws,
     sequence_draws,
 )
-from bevlab.results import final_step
+from bevlab.results import budget_node, final_step
 
 GAIN = 0.5  # points: 2N gains less than this ...
 UPPER = 1.0  # ... and the 90 % interval's upper end is below this: N is converged
@@ -98,18 +98,12 @@ class Step:
 
 
 def at_budget(cfg: DictConfig, steps: int, seed: int) -> DictConfig:
-    """``cfg`` with ``seed=seed`` at ``steps``: the budget ``results.final_step`` reads, a
+    """``cfg`` with ``seed=seed`` at ``steps``: the budget ``results.budget_node`` names, a
     recipe's last stage's own ``trainer.max_steps`` where it sets one (the earlier stages'
     held, as the quick matrix trains a recipe), else ``trainer.max_steps``."""
     c = copy.deepcopy(cfg)
-    stages = c.get("stages")
-    last = stages[list(stages)[-1]] if stages else None
-    if last is not None and "trainer.max_steps" in last:  # a dotted key of its overrides
-        last["trainer.max_steps"] = steps
-    elif last is not None and OmegaConf.select(last, "trainer.max_steps") is not None:
-        OmegaConf.update(last, "trainer.max_steps", steps)
-    else:
-        OmegaConf.update(c, "trainer.max_steps", steps)
+    node, key = budget_node(c)
+    node[key] = steps
     OmegaConf.update(c, "seed", seed)
     return c
 
