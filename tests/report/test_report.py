@@ -10,6 +10,7 @@ from omegaconf import OmegaConf
 
 from bevlab import runs
 from bevlab.config import config_hash, result_defining
+from bevlab.console import format_duration
 from bevlab.jobs import recipe_stages, shared_checkpoint, stage_config
 from bevlab.report import matrix, tables, trends, values
 from bevlab.report.__main__ import main
@@ -357,6 +358,10 @@ def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
         m = json.loads((rec.parent / "metrics.json").read_text())
         peaks = [v for k, v in m.items() if k.endswith("peak_rss_mib")]
         assert json.loads(rec.read_text())["peak_rss_mib"] == max(peaks) > 0
+    # runs reused from records that bevlab-train exported (no report_run.json) keep their
+    # cost: every stage's wall time and peak from the metrics, each stage once in the total
+    for rec in [*records, *(tmp_path / "reports" / "runs").rglob("report_run.json")]:
+        rec.unlink()
     assert main(args) == 0
     assert "2 finished before, 0 to run" in capsys.readouterr().out
     md2 = (tmp_path / "reports" / "smoke" / "tables.md").read_text()
@@ -364,6 +369,16 @@ def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
         md2.split("## Table 3.1")[1].split("## Runs")[0]
         == md.split("## Table 3.1")[1].split("## Runs")[0]
     )
+    for row in [r for r in md2.split("## Runs")[1].splitlines() if "`bevlab-train " in r]:
+        wall, peak = row.split(" | ")[3:5]
+        assert re.fullmatch(r"(\d+m)?\d+s", wall) and peak.endswith(" GB"), row
+    walls = {}
+    for m in (tmp_path / "out" / "runs").rglob("metrics.json"):
+        if not (m.parent / "stages.json").is_file():  # a stage's own, or a run of one stage
+            walls[m.parent] = json.loads(m.read_text())["wall_time_s"]
+    assert len(walls) == 3  # RendBEV (4.2), 3.1's recipe's pretraining and fine-tuning
+    total = re.search(r"the 2 runs' (\d) stages \(each once.*: (.+)\.$", md2, re.M)
+    assert total and total[1] == "3" and total[2] == format_duration(sum(walls.values())), md2
 
 
 def _stored_run(out, experiment: str):

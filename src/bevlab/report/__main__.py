@@ -104,10 +104,12 @@ def main(argv: list[str] | None = None) -> int:
         write.trends_section(trends.check_trends(res, "bevlab"), trends.check_trends(res, "thesis"))
     )
     sections.append(write.targets_section(trends.check_trends(res, "bevlab", trends.TARGETS)))
-    spent = sum((j.record() or {}).get("wall_time_s", 0.0) for j in jobs.values())
+    stages = {k: c for j in jobs.values() for k, c in j.stage_costs().items()}
+    spent = sum(wall for wall, _ in stages.values())
     sections.append(
-        f"Wall time of this invocation: {matrix.format_duration(time.time() - t0)}; of all "
-        f"{len(jobs)} runs (their own records, over every invocation): "
+        f"Wall time of this invocation: {matrix.format_duration(time.time() - t0)}; training "
+        f"and evaluation of the {len(jobs)} runs' {len(stages)} stages (each once, a shared "
+        f"pretraining too; their metrics.json, wherever they trained): "
         f"{matrix.format_duration(spent)}."
     )
     atomic_write_bytes(out / "tables.md", ("\n\n".join(sections) + "\n").encode())

@@ -112,6 +112,24 @@ class Job:
         f = self.run_dir / "report_run.json"
         return json.loads(f.read_text()) if f.is_file() else None
 
+    def stage_costs(self) -> dict[str, tuple[float, float | None]]:
+        """What training the run took, from its ``metrics.json``: each stage's (wall seconds
+        of its fit and evaluation, peak RSS in MiB or None), keyed by the stage's directory
+        in the store (``stages.json``; a shared stage's is its own run's, so a pretraining
+        that several recipes reuse has one key); a run of one stage: its directory's name.
+        ``{}`` before the run finished."""
+        m = self.metrics()
+        if m is None:
+            return {}
+        stages = runs.read_stages(self.run_dir)
+        if not stages:
+            return {self.run_dir.name: (m["wall_time_s"], m.get("peak_rss_mib"))}
+        return {
+            rel: (m[f"{name}/wall_time_s"], m.get(f"{name}/peak_rss_mib"))
+            for name, rel in stages.items()
+            if f"{name}/wall_time_s" in m  # a pretraining given by path trained elsewhere
+        }
+
 
 def plan(
     tables: list[Table],

@@ -160,20 +160,25 @@ def runs_section(jobs: dict[Run, Job], status: dict[Run, str]) -> str:
     body = []
     for j in jobs.values():
         rec = j.record() or {}
-        m = j.metrics() or {}
-        wall = rec.get("wall_time_s") or m.get("wall_time_s")
+        costs = list(j.stage_costs().values())  # every stage, a reused pretraining's too
+        peaks = [p for _, p in costs if p]
         body.append(
             [
                 f"`{j.command}`",
                 ", ".join(j.tables),
-                status.get(j.run, "reused" if m else "not run"),
-                format_duration(wall) if wall else "",
-                f"{rec['peak_rss_mib'] / 1024:.2f} GB" if rec.get("peak_rss_mib") else "",
+                status.get(j.run, "reused" if j.metrics() else "not run"),
+                format_duration(sum(w for w, _ in costs)) if costs else "",
+                f"{max(peaks) / 1024:.2f} GB" if peaks else "",
                 rec.get("hardware", ""),
                 j.run_dir.name,
             ]
         )
-    return "## Runs\n\n" + markdown_table(head, body)
+    caption = (
+        "Wall time and peak RSS of a run: the training and evaluation of each of its stages, "
+        "from its metrics.json (a shared pretraining counted in every row that reuses it, "
+        "once in the total below)."
+    )
+    return f"## Runs\n\n{caption}\n\n" + markdown_table(head, body)
 
 
 def targets_section(found: list[Finding]) -> str:
