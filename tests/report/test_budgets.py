@@ -90,9 +90,7 @@ def test_verdicts_read_each_budgets_ladder(tmp_path):
     finished_run(pretrain, 200, 0, [0.50, 0.51, 0.49])  # the recipe's stage, one seed
     # the fine-tune ladder is the recipe as the matrix trains it: its fine-tuning at 50 and
     # 100 steps, its pretraining at the rendbev budget in both (not at N as well)
-    recipe = compose_train(
-        [*recipe_job, *budgets.budget_overrides(compose_train(list(recipe_job)), kinds)]
-    )
+    recipe = compose_train(budgets.with_budgets(list(recipe_job), budgets=kinds))
     for seed in (0, 1):
         finished_run(recipe, 50, seed, [0.30, 0.31, 0.29])
         finished_run(recipe, 100, seed, [0.40, 0.41, 0.39])

@@ -5,7 +5,8 @@ recipe's pretraining), ``finetune``, ``supervised`` (from scratch), ``density`` 
 density field). The quick matrix trains every run and every recipe stage of a kind for
 that kind's steps (``budget_overrides``), so one RendBEV pretraining still serves every
 table that shows it. Each budget names the job whose budget ladder (``report.ladder``)
-set it; ``verdict_lines`` reads that ladder from the run store and the records and says
+set it; ``with_budgets`` composes a job as the matrix trains it, every stage at its
+kind's budget; ``verdict_lines`` reads that ladder from the run store and the records and says
 whether the budget is converged there (2N gains less than 0.5 points on 2 seeds),
 climbing, or not judged yet: the budgets are a decision, checked by data, not trusted.
 """
@@ -75,6 +76,17 @@ def budget_overrides(cfg: DictConfig, budgets: dict[str, Budget] = QUICK) -> tup
     return tuple(out)
 
 
+def with_budgets(
+    overrides: list[str], at: int | None = None, budgets: dict[str, Budget] = QUICK
+) -> list[str]:
+    """The ``bevlab-train`` overrides of the job ``overrides`` as the quick matrix trains
+    it: its ``budget_overrides`` inserted at index ``at`` (the end when None; the matrix
+    puts them after the profile, so a run's own overrides win)."""
+    at = len(overrides) if at is None else at
+    cfg = compose_train(overrides)
+    return [*overrides[:at], *budget_overrides(cfg, budgets), *overrides[at:]]
+
+
 def verdict_lines(
     budgets: dict[str, Budget] = QUICK, records: Path | None = runs.RECORDS
 ) -> list[str]:
@@ -89,9 +101,7 @@ def verdict_lines(
         if b.steps is None:
             out.append(f"| {kind} | the profile's | | | {b.note} |")
             continue
-        cfg = compose_train(list(b.ladder))
-        # as the quick matrix trains it: each stage at its kind's budget
-        cfg = compose_train([*b.ladder, *budget_overrides(cfg, budgets)])
+        cfg = compose_train(with_budgets(list(b.ladder), budgets=budgets))
         if b.stage is not None:
             cfg = stage_job(cfg, b.stage)
         step = Ladder.of(at_budget(cfg, b.steps, 0), records=records).step_from(b.steps)

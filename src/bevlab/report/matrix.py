@@ -37,7 +37,7 @@ from bevlab.formats.files import atomic_write_bytes
 from bevlab.jobs import environment
 from bevlab.jobs.stages import SHARED_MODES, recipe_stages
 from bevlab.lifetime import die_with_parent
-from bevlab.report.budgets import budget_overrides
+from bevlab.report.budgets import with_budgets
 from bevlab.report.ladder import at_budget
 from bevlab.report.tables import Run, Table, seeded
 from bevlab.run_lock import RunDirLocked, hold_run_dir
@@ -162,11 +162,10 @@ def plan(
                         *run.overrides,
                         *extra,
                     ]
-                    cfg = compose_train(overrides)
                     if profile == "quick" and not sets_budget(extra):
                         at = 2 + len(ds.overrides)  # after the profile: the run's own win
-                        overrides[at:at] = budget_overrides(cfg)
-                        cfg = compose_train(overrides)
+                        overrides = with_budgets(overrides, at)
+                    cfg = compose_train(overrides)
                     jobs[run] = Job(run, overrides, cfg, runs.Run.of(cfg, records))
                 if t.id not in jobs[run].tables:
                     jobs[run].tables.append(t.id)
