@@ -43,6 +43,23 @@ def test_a_budget_is_converged_only_when_2n_gains_little_on_two_seeds(tmp_path):
     )
 
 
+def test_when_longer_runs_lose_the_converged_value_is_the_converged_budgets(tmp_path):
+    """An overfitting ladder (50 -> 100 steps gain 0.8 points, 100 -> 200 lose 1): 100 is
+    converged, its rung is the converged value, and the 50-step run, still climbing, is not
+    its time to accuracy although it is within 0.5 points of the 200-step run."""
+    cfg = _cfg(tmp_path)
+    seqs = [0.40, 0.42, 0.38, 0.41, 0.39, 0.40]
+    for steps, shift, minutes in ((50, 0.0, 1.0), (100, 0.008, 2.0), (200, -0.002, 4.0)):
+        for seed in (0, 1):
+            finished_run(cfg, steps, seed, [v + shift + 0.001 * seed for v in seqs], minutes)
+    lad = ladder.Ladder.of(cfg)
+    assert [s.converged for s in lad.steps] == [False, True]
+    assert lad.converged_rung().steps == 100
+    rung, value = lad.time_to_accuracy()
+    assert rung.steps == 100 and value == pytest.approx(lad.rungs[1].mean)
+    assert "Converged value" in (text := "\n".join(lad.lines())) and "the 100-step rung" in text
+
+
 def test_one_seed_or_a_wide_interval_is_not_judged(tmp_path):
     cfg = _cfg(tmp_path)
     for steps in (100, 200):
@@ -122,7 +139,8 @@ def test_a_candidate_reaches_the_reference_at_its_least_close_budget_on_two_seed
             finished_run(cand, steps, seed, v, minutes, ipm=ipm)
     reference, candidate = ladder.Ladder.of(ref), ladder.Ladder.of(cand)
     assert reference.converged_budget() == 100
-    value = reference.rungs[-1]
+    value = reference.converged_rung()
+    assert value is reference.rungs[-1]  # training still gains a little: the longest rung
     far, near, _ = (ladder.reaches(r, value) for r in candidate.rungs)
     assert far[0].point == pytest.approx(-3.2) and far[1:] == (1, False)
     assert near[0].point == pytest.approx(-0.4) and near[1:] == (2, True)

@@ -377,7 +377,7 @@ def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
         if not (m.parent / "stages.json").is_file():  # a stage's own, or a run of one stage
             walls[m.parent] = json.loads(m.read_text())["wall_time_s"]
     assert len(walls) == 3  # RendBEV (4.2), 3.1's recipe's pretraining and fine-tuning
-    total = re.search(r"the 2 runs' (\d) stages \(each once.*: (.+)\.$", md2, re.M)
+    total = re.search(r"the (\d) finished stages of the 2 runs \(each once.*: (.+)\.$", md2, re.M)
     assert total and total[1] == "3" and total[2] == format_duration(sum(walls.values())), md2
 
 

@@ -70,7 +70,7 @@ def bench_networks(device: str, sync, rounds: int = 5) -> dict:
 
 def time_to_accuracy(records: Path = RECORDS) -> dict:
     """``tta/<candidate>/{steps,minutes,value,seeds}`` of each candidate's default-job
-    ladder (converged value: its longest rung's whole-val mean, points), or
+    ladder (converged value: its ``converged_rung``'s whole-val mean, points), or
     ``tta/<candidate>/status`` saying why it is not measured."""
     from bevlab.report.ladder import Ladder, n_seeds
     from bevlab.sweep.trial import compose_train

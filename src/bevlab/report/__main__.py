@@ -108,8 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     spent = sum(wall for wall, _ in stages.values())
     sections.append(
         f"Wall time of this invocation: {matrix.format_duration(time.time() - t0)}; training "
-        f"and evaluation of the {len(jobs)} runs' {len(stages)} stages (each once, a shared "
-        f"pretraining too; their metrics.json, wherever they trained): "
+        f"and evaluation of the {len(stages)} finished stages of the {len(jobs)} runs (each "
+        f"once, a shared pretraining too; their metrics.json, wherever they trained): "
         f"{matrix.format_duration(spent)}."
     )
     atomic_write_bytes(out / "tables.md", ("\n\n".join(sections) + "\n").encode())

@@ -40,12 +40,11 @@ NUSCENES_5PCT = ("+experiment=nuscenes_5pct", "dataset=synthetic_nuscenes")
 # Each kind: its least converged budget, else its longest rung on 2 seeds, in the SkyEye
 # ladders on world v3 (docs/performance.md, "Ladder runs so far"; ``verdict_lines``
 # prints what the ladders say now): RendBEV's 1000 -> 2000 steps gain +0.51 (+0.16..+0.83)
-# on 2 seeds, so its budget is its 2000-step rung. Each ladder is the job as the matrix
-# trains it (every stage at its kind's budget): the fine-tune ladder varies the fine-tuning
-# of the pretraining of the rendbev budget. Fine-tuning's 500 was set when both stages were
-# at N (500 -> 1000 steps a stage: 16.79 -> 16.78); on its own ladder, from the 2000-step
-# pretraining, 1000 loses -0.60 (-0.96..-0.28) on one seed, as scratch's 2000 loses -0.69
-# (-0.94..-0.42) to its 1000: on 5 % of the labels both overfit; second seeds decide.
+# on 2 seeds, so its budget is its 2000-step rung (not judged: no 4000-step rung yet). Each
+# ladder is the job as the matrix trains it (every stage at its kind's budget): the
+# fine-tune ladder varies the fine-tuning of the pretraining of the rendbev budget. On 2
+# seeds fine-tuning's 1000 steps lose -0.52 to its 500 and scratch's 2000 lose -1.09 to its
+# 1000: both converged by the rule (on 5 % of the labels longer training overfits).
 QUICK: dict[str, Budget] = {
     "rendbev": Budget(2000, NUSCENES_5PCT, "pretrain"),
     "finetune": Budget(500, NUSCENES_5PCT),

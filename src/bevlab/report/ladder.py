@@ -11,9 +11,12 @@ the same bootstrap draw of val sequences and of seeds for both rungs (``report.s
 - N is *converged* when 2N gains less than ``GAIN`` (0.5 points) and the 90 % interval's
   upper end is below ``UPPER`` (1 point), on at least ``SEEDS`` (2) seeds; *climbing* when
   the gain is at least ``GAIN``; otherwise (one seed, or an upper end above 1) not judged.
-- A ladder's *converged value* is the mean of its longest rung once some budget is
-  converged; its *time to accuracy* is the least budget whose mean is within ``WITHIN``
-  (0.5 points) of that value: its steps and training minutes (``curve/train_minutes``).
+- A ladder's *converged rung*, once some budget is converged, is the rung of highest mean
+  from the least converged budget on: its longest rung while training keeps gaining a
+  little, the converged budget itself when longer runs lose (they overfit); its mean is the
+  *converged value*. The *time to accuracy* is the least budget whose mean is within
+  ``WITHIN`` (0.5 points) of that value: its steps and training minutes
+  (``curve/train_minutes``).
 
 A candidate *reaches* a reference's converged value at the least budget whose paired
 difference from it is at least -``NEAR`` (0.5) points with the 90 % interval's lower end
@@ -244,13 +247,20 @@ class Ladder:
         """The least converged budget, or None."""
         return next((s.lower.steps for s in self.steps if s.converged), None)
 
-    def time_to_accuracy(self) -> tuple[Rung, float] | None:
-        """The least rung within ``WITHIN`` of the converged value (the longest rung's
-        mean) and that value; None while no budget is converged."""
-        if self.converged_budget() is None:
+    def converged_rung(self) -> Rung | None:
+        """The rung of highest mean from the least converged budget on, or None."""
+        budget = self.converged_budget()
+        if budget is None:
             return None
-        value = self.rungs[-1].mean
-        return next(r for r in self.rungs if r.mean >= value - WITHIN), value
+        return max((r for r in self.rungs if r.steps >= budget), key=lambda r: r.mean)
+
+    def time_to_accuracy(self) -> tuple[Rung, float] | None:
+        """The least rung within ``WITHIN`` of the converged value (``converged_rung``'s
+        mean) and that value; None while no budget is converged."""
+        best = self.converged_rung()
+        if best is None:
+            return None
+        return next(r for r in self.rungs if r.mean >= best.mean - WITHIN), best.mean
 
     def lines(self) -> list[str]:
         """The ladder as a Markdown table and its verdict."""
@@ -268,16 +278,16 @@ class Ladder:
                 f"| {r.steps} | {len(r.seeds)} | {r.mean:.2f} | {mins} | {gain} "
                 f"| {s.reason if s else 'no 2N run'} |"
             )
-        tta = self.time_to_accuracy()
-        if tta is None:
+        tta, best = self.time_to_accuracy(), self.converged_rung()
+        if tta is None or best is None:
             out.append("\nNo converged budget yet: time to accuracy not measured.")
         else:
             r, value = tta
             mins = "?" if r.train_minutes is None else f"{r.train_minutes:.1f}"
             out.append(
-                f"\nConverged value {value:.2f} (the longest rung, {self.rungs[-1].steps} "
-                f"steps); time to accuracy (within {WITHIN}): {r.steps} steps, {mins} "
-                "training minutes."
+                f"\nConverged value {value:.2f} (the {best.steps}-step rung, the best from the "
+                f"least converged budget on); time to accuracy (within {WITHIN}): {r.steps} "
+                f"steps, {mins} training minutes."
             )
         return out
 
@@ -292,15 +302,17 @@ def reaches(candidate: Rung, value: Rung) -> tuple[Estimate, int, bool]:
 
 
 def against(candidate: Ladder, reference: Ladder) -> list[str]:
-    """Each of ``candidate``'s rungs minus ``reference``'s converged value (its longest
-    rung; said when it has no converged budget yet) as a Markdown table, the least budget
-    that reaches it (``reaches``) with its training minutes, that rung's comparisons with
-    the baselines beside the reference's (``signs_kept``), and the verdict of issue 38's
-    item 4 (qualifies: reaches a converged reference and keeps every sign)."""
-    value = reference.rungs[-1]
+    """Each of ``candidate``'s rungs minus ``reference``'s converged value (its
+    ``converged_rung``; its longest rung, said so, while it has no converged budget) as a
+    Markdown table, the least budget that reaches it (``reaches``) with its training
+    minutes, that rung's comparisons with the baselines beside the reference's
+    (``signs_kept``), and the verdict of issue 38's item 4 (qualifies: reaches a converged
+    reference and keeps every sign)."""
+    converged = reference.converged_rung()
+    value = converged or reference.rungs[-1]
     status = (
         f"its converged value ({value.steps} steps)"
-        if reference.converged_budget() is not None
+        if converged is not None
         else f"its longest rung ({value.steps} steps; the reference has no converged budget yet)"
     )
     out = [
