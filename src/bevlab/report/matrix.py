@@ -117,17 +117,15 @@ class Job:
         of its fit and evaluation, peak RSS in MiB or None), keyed by the stage's directory
         in the store (``stages.json``; a shared stage's is its own run's, so a pretraining
         that several recipes reuse has one key); a run of one stage: its directory's name.
-        ``{}`` before the run finished."""
-        m = self.metrics()
-        if m is None:
-            return {}
-        stages = runs.read_stages(self.run_dir)
-        if not stages:
-            return {self.run_dir.name: (m["wall_time_s"], m.get("peak_rss_mib"))}
+        A stage without a wall time (a pretraining given by path, trained elsewhere) is left
+        out; ``{}`` before the run finished."""
+        m = self.metrics() or {}
+        stages = runs.read_stages(self.run_dir)  # metrics keys <stage>/wall_time_s, ...
+        where = {f"{n}/": rel for n, rel in stages.items()} or {"": self.run_dir.name}
         return {
-            rel: (m[f"{name}/wall_time_s"], m.get(f"{name}/peak_rss_mib"))
-            for name, rel in stages.items()
-            if f"{name}/wall_time_s" in m  # a pretraining given by path trained elsewhere
+            rel: (m[f"{pre}wall_time_s"], m.get(f"{pre}peak_rss_mib"))
+            for pre, rel in where.items()
+            if f"{pre}wall_time_s" in m
         }
 
 
