@@ -40,7 +40,8 @@ NUSCENES_5PCT = ("+experiment=nuscenes_5pct", "dataset=synthetic_nuscenes")
 # Each kind: its least converged budget, else its longest rung on 2 seeds, in the SkyEye
 # ladders on world v3 (docs/performance.md, "Ladder runs so far"; ``verdict_lines``
 # prints what the ladders say now): RendBEV's 1000 -> 2000 steps gain +0.51 (+0.16..+0.83)
-# on 2 seeds, so its budget is its 2000-step rung (not judged: no 4000-step rung yet). Each
+# on 2 seeds, so its budget is its 2000-step rung (climbing: 4000 gains +0.55 on seed 0;
+# 4000 becomes the budget when seed 1 at 4000 makes it the longest rung on 2 seeds). Each
 # ladder is the job as the matrix trains it (every stage at its kind's budget): the
 # fine-tune ladder varies the fine-tuning of the pretraining of the rendbev budget. On 2
 # seeds fine-tuning's 1000 steps lose -0.52 to its 500 and scratch's 2000 lose -1.09 to its
