@@ -4,6 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 
 from bevlab.allocator import keep_freed_memory, release_freed_memory
@@ -55,6 +56,7 @@ def test_kept_memory_is_reused_without_page_faults():
     assert r["released"] and r["rss_held"] - r["rss_released"] > 100
 
 
+@pytest.mark.slow
 def test_peak_memory_is_the_runs_own_not_its_parents():
     from bevlab.jobs import peak_memory
 

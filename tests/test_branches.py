@@ -28,6 +28,7 @@ def _points(run_dir):
     ]
 
 
+@pytest.mark.slow
 def test_a_branch_is_the_separate_run_of_its_budget(tmp_path):
     # smoke: 4 steps an epoch, validation every 2; the 5-step branch starts at step 3
     # (mid-epoch), the 7-step one at step 4 (an epoch's end and a validation step)

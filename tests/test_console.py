@@ -32,6 +32,7 @@ def test_each_warning_filter_drops_its_warning_and_no_other(name):
     assert [str(w.message) for w in seen] == ["trainer.x: a value of your config"]
 
 
+@pytest.mark.slow
 def test_a_training_in_a_log_file_shows_each_line_once_and_no_noise(tmp_path):
     """stdout and stderr not a terminal (``make train > train.log``)."""
     done = run_script(

@@ -162,6 +162,7 @@ def test_folders_are_not_results(tmp_path, monkeypatch):
     assert finetune(str(tmp_path / "a")) == finetune(str(tmp_path / "b"))
 
 
+@pytest.mark.slow
 def test_a_finished_stage_whose_checkpoint_was_deleted_is_trained_again(tmp_path, caplog):
     """issue 37, item 10: the 5 % recipe's pretraining finished, then its last.ckpt was
     deleted; the 10 % recipe, which shares it, trains it again instead of failing on the

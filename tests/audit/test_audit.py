@@ -188,7 +188,14 @@ def test_loss_optimum_recovers_the_box_from_exact_labels():
     assert torch.equal(logits[0] > 0, b["bev_target"][0])
 
 
-@pytest.mark.parametrize("dataset", ["synthetic_nuscenes", "synthetic_kitti360", "synthetic_vssim"])
+@pytest.mark.parametrize(
+    "dataset",
+    [
+        "synthetic_nuscenes",
+        pytest.param("synthetic_kitti360", marks=pytest.mark.slow),
+        pytest.param("synthetic_vssim", marks=pytest.mark.slow),
+    ],
+)
 def test_audit_runs_on_each_synthetic_scheme(dataset, tmp_path, capsys):
     overrides = [
         f"dataset={dataset}", "profile=smoke", f"paths.root_dir={tmp_path}",

@@ -92,6 +92,7 @@ def test_a_batch_larger_than_the_training_split_stops_before_training(tmp_path, 
     )
 
 
+@pytest.mark.slow
 def test_checkpoint_of_another_model_lists_the_mismatch(tmp_path):
     run = tmp_path / "a"
     run.mkdir()
@@ -129,6 +130,7 @@ def test_nonfinite_loss_stops_naming_step_term_and_batch(tmp_path, monkeypatch):
     assert torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)["global_step"] == 2
 
 
+@pytest.mark.slow
 def test_nonfinite_loss_skip_counts_it(tmp_path, monkeypatch):
     from bevlab.losses import BalancedBCE
 

@@ -65,6 +65,7 @@ def _one_line(r, prog: str, *parts: str) -> str:
     return err[-1]
 
 
+@pytest.mark.slow
 def test_finetune_and_eval_from_a_torn_checkpoint_are_one_line(tmp_path):
     path, message = _checkpoints(tmp_path)["torn"]
     common = [
@@ -80,6 +81,7 @@ def test_finetune_and_eval_from_a_torn_checkpoint_are_one_line(tmp_path):
     _one_line(r, "eval", str(path), message)
 
 
+@pytest.mark.slow
 def test_a_truncated_world_png_is_one_line(tmp_path):
     from bevlab.jobs import build_job
 
@@ -151,6 +153,7 @@ def test_a_user_experiment_that_is_not_yaml_is_one_line(tmp_path):
     assert line.startswith("train: ")
 
 
+@pytest.mark.slow
 def test_a_read_only_world_missing_a_sequence_is_one_line(tmp_path):
     """issue 37, item 9: generating the missing sequence into a read-only world names the
     file it could not write (it was a traceback from the worker process)."""

@@ -125,7 +125,11 @@ run_child([sys.executable, "-c", "import os, time; print(os.getpid(), flush=True
 """
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["kill", "term"])
+@pytest.mark.parametrize(
+    "sig",
+    [pytest.param(signal.SIGKILL, marks=pytest.mark.slow), signal.SIGTERM],
+    ids=["kill", "term"],
+)
 def test_a_killed_report_leaves_no_training_child(tmp_path, sig):
     """issue 37, item 5: the report's training child (``matrix.run_child``) ends when the
     report is killed (SIGKILL or SIGTERM), not re-parented to init; its log is appended."""
@@ -203,6 +207,7 @@ finally:
 """
 
 
+@pytest.mark.slow
 def test_sigterm_during_the_evaluation_stops_it_with_143():
     """issue 37, item 10: Lightning's predict loop ran to its end after a SIGTERM and the
     job exited 0; now the evaluation stops at the end of that batch and exits 143."""

@@ -80,10 +80,10 @@ def test_train_smoke_writes_metrics_and_resumes(shared):
         ["dataset=synthetic_vssim"],
         ["mode=supervised"],
         ["renderer=volumetric_step", "renderer.samples=4"],
-        ["renderer=volumetric_world", "renderer.samples=4"],
+        pytest.param(["renderer=volumetric_world", "renderer.samples=4"], marks=pytest.mark.slow),
         ["model.view_transformer.frame=camera"],
         ["trainer.precision=bf16-mixed"],
-        ["loss.compile=true", "trainer.precision=bf16-mixed"],
+        pytest.param(["loss.compile=true", "trainer.precision=bf16-mixed"], marks=pytest.mark.slow),
     ],
 )
 def test_configs_run_on_smoke(shared, overrides):
@@ -211,6 +211,7 @@ def test_every_experiment_runs_on_smoke(shared, name):
     assert m["step"] == 4
 
 
+@pytest.mark.slow
 def test_viewpoint_evaluation_reports_each_rig(shared):
     run = shared / "vp"
     run.mkdir()
@@ -289,7 +290,9 @@ def test_rendbev_with_bev_flow_trains_the_flow_head(shared, motion):
     [
         [],  # depth renderer
         ["+motion=flow", "dataset=synthetic_nuscenes"],  # the renderer follows the BEV flow
-        ["+experiment=kitti360_1pct_bts", "dataset=synthetic_kitti360"],  # through a field
+        pytest.param(  # through a field (the BTS recipe trains one in make test)
+            ["+experiment=kitti360_1pct_bts", "dataset=synthetic_kitti360"], marks=pytest.mark.slow
+        ),
         ["renderer=depth_objects"],  # the renderer reads the PV targets
     ],
     ids=["depth", "flow", "bts", "objects"],

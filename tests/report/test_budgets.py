@@ -36,6 +36,7 @@ def test_each_run_and_recipe_stage_gets_its_kinds_budget():
         budgets.budget_overrides(OmegaConf.create({"mode": "supervised"}), kinds)
 
 
+@pytest.mark.slow
 def test_quick_matrix_trains_each_kind_for_its_budget(tmp_path):
     sources = twin_sources(tmp_path)
     chosen = [tables.by_id("motion"), tables.by_id("3.1"), tables.by_id("3.6")]
@@ -64,6 +65,7 @@ def test_quick_matrix_trains_each_kind_for_its_budget(tmp_path):
     assert smoke[Run("motion_plain")].cfg.trainer.max_steps == 4  # only quick has budgets
 
 
+@pytest.mark.slow
 def test_every_run_of_the_quick_matrix_trains_its_kinds_budget(tmp_path):
     own = compose_train(["profile=quick"]).trainer.max_steps  # a kind without a budget's
     for j in matrix.plan(list(tables.TABLES), "quick", twin_sources(tmp_path)).values():

@@ -326,6 +326,7 @@ def _smoke_args(tmp_path, *extra: str) -> list[str]:
     ]
 
 
+@pytest.mark.slow
 def test_smoke_matrix_writes_tables_and_reuses_runs(tmp_path, capsys):
     """Two tables end to end on the smoke profile (two training runs), then again: every run
     is reused and the tables are the same."""
@@ -419,6 +420,7 @@ def test_a_run_with_bad_metrics_is_trained_again_to_the_same_tables(tmp_path, ca
     assert md2.split("## Table 3.1")[1].split("## Runs")[0] == tables
 
 
+@pytest.mark.slow
 def test_a_failed_run_is_reported_and_the_matrix_goes_on(tmp_path):
     sources = twin_sources(tmp_path)
     extra = (f"paths.output_dir={tmp_path}/out", f"paths.cache_dir={smoke_cache()}")

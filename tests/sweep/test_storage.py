@@ -4,6 +4,8 @@ file all open it (issue 37, item 7: one died on ``table ... already exists``).""
 import subprocess
 import sys
 
+import pytest
+
 OPEN = """
 import sys, time
 from pathlib import Path
@@ -15,6 +17,7 @@ open_storage(None, Path(sys.argv[1]))
 """
 
 
+@pytest.mark.slow
 def test_workers_started_together_on_a_fresh_sqlite_file_all_open_it(tmp_path):
     import time
 

@@ -178,6 +178,7 @@ def test_shipped_sweeps_parse():
         assert spec.budget() >= 2
 
 
+@pytest.mark.slow
 def test_grid_sweep_of_three_smoke_trainings(tmp_path):
     path = _spec_file(
         tmp_path,
@@ -394,6 +395,7 @@ def test_hydra_multirun_grid_trains_each_job_in_the_run_store(tmp_path):
     assert offsets == ["[-1, 0, 1]", "[0]"]
 
 
+@pytest.mark.slow
 def test_ctrl_c_requeues_the_running_trial(tmp_path):
     path = _toy(tmp_path, params={"x": {"type": "categorical", "choices": [1, 2]}})
     env = _env(tmp_path, 0.5)
