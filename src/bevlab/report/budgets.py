@@ -39,15 +39,17 @@ class Budget:
 NUSCENES_5PCT = ("+experiment=nuscenes_5pct", "dataset=synthetic_nuscenes")
 # Each kind: its least converged budget, else its longest rung on 2 seeds, in the SkyEye
 # ladders on world v3 (docs/performance.md, "Ladder runs so far"; ``verdict_lines``
-# prints what the ladders say now): RendBEV's 1000 -> 2000 steps gain +0.51 (+0.16..+0.83)
-# on 2 seeds, so its budget is its 2000-step rung (climbing: 4000 gains +0.55 on seed 0;
-# 4000 becomes the budget when seed 1 at 4000 makes it the longest rung on 2 seeds). Each
-# ladder is the job as the matrix trains it (every stage at its kind's budget): the
+# prints what the ladders say now): RendBEV climbs at every rung on 2 seeds (500 -> 1000
+# +1.36, 1000 -> 2000 +0.51 (+0.16..+0.83), 2000 -> 4000 +0.78 (+0.44..+1.13)), so its
+# budget is its longest rung, 4000 (an 8000-step rung would say whether 4000 is converged).
+# Each ladder is the job as the matrix trains it (every stage at its kind's budget): the
 # fine-tune ladder varies the fine-tuning of the pretraining of the rendbev budget. On 2
-# seeds fine-tuning's 1000 steps lose -0.52 to its 500 and scratch's 2000 lose -1.09 to its
-# 1000: both converged by the rule (on 5 % of the labels longer training overfits).
+# seeds fine-tuning's 1000 steps lost -0.52 to its 500 from the 2000-step pretraining, and
+# scratch's 2000 lose -1.09 to its 1000: both converged by the rule there (on 5 % of the
+# labels longer training overfits); from the 4000-step pretraining the fine-tune ladder has
+# no 1000-step rung yet, so ``verdict_lines`` says "not judged" until it does.
 QUICK: dict[str, Budget] = {
-    "rendbev": Budget(2000, NUSCENES_5PCT, "pretrain"),
+    "rendbev": Budget(4000, NUSCENES_5PCT, "pretrain"),
     "finetune": Budget(500, NUSCENES_5PCT),
     "supervised": Budget(1000, ("+experiment=nuscenes_5pct_scratch", "dataset=synthetic_nuscenes")),
     "density": Budget(None, note="no ladder: a density field has no val IoU"),
