@@ -21,6 +21,24 @@ def test_the_run_key_names_the_run_directory_however_the_command_is_spelt():
     assert dirs[0].endswith(f"/runs/{config_hash(compose_train(['profile=smoke']))}")
 
 
+def test_a_recipe_is_one_run_however_its_stages_are_spelt():
+    from bevlab.sweep.trial import compose_train
+
+    job = ["+experiment=nuscenes_5pct", "profile=smoke", "++stages.pretrain.trainer.max_steps=7"]
+    default = compose_train(job)
+    assert default.trainer.max_steps == 4  # the fine-tune stage's budget: the profile's
+    keys = {
+        spelt: config_hash(compose_train(job + list(spelt)))
+        for spelt in [(), ("++stages.finetune.trainer.max_steps=4",),
+                      ("++stages.finetune.data.num_workers=1",), ("++stages.finetune.trainer.max_steps=5",),
+                      ("++stages.pretrain.trainer.max_steps=8",)]
+    }  # fmt: skip
+    # the default spelt out and a speed-only key: the same run; another budget of either stage
+    # is another run
+    assert len({keys[()], *list(keys.values())[1:3]}) == 1
+    assert len(set(keys.values())) == 3
+
+
 def test_resuming_a_run_of_another_config_is_refused(tmp_path):
     saved = tmp_path / "config.yaml"
     cfg = OmegaConf.create({"model": {"z_bins": 8}, "data": {"num_workers": 2}, "seed": 0})

@@ -95,7 +95,39 @@ def result_defining(cfg: DictConfig) -> dict:
         for p in parents:
             node = node.get(p, {})
         node.pop(leaf, None)
+    if isinstance(d.get("stages"), dict):
+        base = {k: v for k, v in d.items() if k not in ("stages", "pretrained_ckpt")}
+        d["stages"] = {name: stage_delta(base, o or {}) for name, o in d["stages"].items()}
     return d
+
+
+def leaves(node: dict, prefix: str = "") -> dict:
+    """A nested dict's leaves by dotted path (a list or an empty dict is one leaf)."""
+    out = {}
+    for k, v in node.items():
+        if isinstance(v, dict) and v:
+            out.update(leaves(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def stage_delta(base: dict, overrides: dict) -> dict:
+    """What a recipe stage's ``overrides`` change in ``base`` (the recipe's config without
+    its stages), applied as ``jobs.stages.stage_config`` applies them, by dotted path: equal
+    for overrides that train the same stage however they are spelt (nested or dotted, or
+    restating a value the stage has anyway); the ``VOLATILE`` keys left out."""
+    stage = OmegaConf.create(base)
+    for key, value in overrides.items():
+        OmegaConf.update(stage, key, value, force_add=True)
+    before, after = leaves(base), leaves(OmegaConf.to_container(stage))
+    changed = {p: v for p, v in after.items() if p not in before or before[p] != v}
+    changed.update({p: "<removed>" for p in before.keys() - after.keys()})
+    return {
+        p: v
+        for p, v in sorted(changed.items())
+        if not any(p == k or p.startswith(k + ".") for k in VOLATILE)
+    }
 
 
 def config_hash(cfg: DictConfig) -> str:
