@@ -88,17 +88,31 @@ def result_defining(cfg: DictConfig) -> dict:
         for spelling in {v, os.path.normpath(v), str(Path(v).resolve())} - {"", ".", "/"}
     }
     # the longest spelling names a value first (cache_dir lies under data_dir, under root_dir)
-    d = without_locations(d, dict(sorted(folders.items(), key=lambda kv: -len(kv[0]))))
+    d = without_volatile(
+        without_locations(d, dict(sorted(folders.items(), key=lambda kv: -len(kv[0]))))
+    )
+    if isinstance(d.get("stages"), dict):
+        base = {k: v for k, v in d.items() if k not in ("stages", "pretrained_ckpt")}
+        d["stages"] = {name: stage_delta(base, o or {}) for name, o in d["stages"].items()}
+    return d
+
+
+def without_volatile(d: dict) -> dict:
+    """``d`` (a resolved config's container) without its ``VOLATILE`` keys, in place."""
     for key in VOLATILE:
         node = d
         *parents, leaf = key.split(".")
         for p in parents:
             node = node.get(p, {})
         node.pop(leaf, None)
-    if isinstance(d.get("stages"), dict):
-        base = {k: v for k, v in d.items() if k not in ("stages", "pretrained_ckpt")}
-        d["stages"] = {name: stage_delta(base, o or {}) for name, o in d["stages"].items()}
     return d
+
+
+def with_stage_overrides(node: DictConfig, overrides) -> DictConfig:
+    """``node`` with a recipe stage's overrides (dotted or nested keys) applied, in place."""
+    for key, value in overrides.items():
+        OmegaConf.update(node, key, value, force_add=True)
+    return node
 
 
 def leaves(node: dict, prefix: str = "") -> dict:
@@ -114,20 +128,15 @@ def leaves(node: dict, prefix: str = "") -> dict:
 
 def stage_delta(base: dict, overrides: dict) -> dict:
     """What a recipe stage's ``overrides`` change in ``base`` (the recipe's config without
-    its stages), applied as ``jobs.stages.stage_config`` applies them, by dotted path: equal
+    its stages), applied as ``jobs.stages.stage_config`` applies them (``with_stage_overrides``), by dotted path: equal
     for overrides that train the same stage however they are spelt (nested or dotted, or
     restating a value the stage has anyway); the ``VOLATILE`` keys left out."""
-    stage = OmegaConf.create(base)
-    for key, value in overrides.items():
-        OmegaConf.update(stage, key, value, force_add=True)
-    before, after = leaves(base), leaves(OmegaConf.to_container(stage))
+    stage = OmegaConf.to_container(with_stage_overrides(OmegaConf.create(base), overrides))
+    assert isinstance(stage, dict)
+    before, after = leaves(base), leaves(without_volatile(stage))
     changed = {p: v for p, v in after.items() if p not in before or before[p] != v}
     changed.update({p: "<removed>" for p in before.keys() - after.keys()})
-    return {
-        p: v
-        for p, v in sorted(changed.items())
-        if not any(p == k or p.startswith(k + ".") for k in VOLATILE)
-    }
+    return dict(sorted(changed.items()))
 
 
 def config_hash(cfg: DictConfig) -> str:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from bevlab.config import config_hash
+from bevlab.config import config_hash, with_stage_overrides
 from bevlab.jobs.branches import branch_config, branch_steps, seed_branch
 from bevlab.jobs.checks import check_job
 from bevlab.jobs.fit import train_stage
@@ -172,6 +172,4 @@ def stage_config(cfg: DictConfig, overrides) -> DictConfig:
     assert isinstance(stage, DictConfig)
     stage.pop("stages")
     stage.pop("pretrained_ckpt", None)
-    for key, value in overrides.items():
-        OmegaConf.update(stage, key, value, force_add=True)
-    return stage
+    return with_stage_overrides(stage, overrides)
