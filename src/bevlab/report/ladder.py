@@ -65,8 +65,8 @@ PREFIX = "val"
 @dataclass
 class Rung:
     """One budget's finished seeds: per seed its mean IoU (points, scored classes), its
-    training minutes, its per-sequence counts (n_sequences, 3, classes), and those of the
-    baselines it scored on the same samples."""
+    training minutes, its per-sequence counts (n_sequences, 3, classes; the classes named by
+    ``classes``), and those of the baselines it scored on the same samples."""
 
     steps: int
     seeds: list[int]
@@ -74,6 +74,7 @@ class Rung:
     minutes: list[float | None]
     counts: list[np.ndarray]
     sequences: list[str]
+    classes: list[str]
     scored: np.ndarray  # (classes,) bool, of the first seed's counts
     baselines: dict[str, list[np.ndarray]]  # "baseline/<name>" -> per seed (n, 3, classes)
 
@@ -121,17 +122,27 @@ def stage_job(cfg: DictConfig, stage: str) -> DictConfig:
     return dict(recipe_stages(cfg))[stage]
 
 
+def baseline_prefixes(cfg: DictConfig, data: dict) -> dict[str, str]:
+    """``baseline/<name>`` -> where a run's counts hold that baseline on the samples of its
+    bare ``val``: bare, or a recipe's under its last stage (``<stage>/baseline/<name>``: a
+    recipe's counts repeat only the last stage's ``val`` bare, ``jobs.stages``)."""
+    stages = list(cfg.get("stages") or [])
+    under = f"{stages[-1]}/" if stages else ""
+    return {p[len(under) :]: p for p in data if p.startswith(f"{under}baseline/")}
+
+
 def read_rung(
     cfg: DictConfig, steps: int, store: Path, records: Path | None, max_seeds: int = 5
 ) -> Rung | None:
     """The finished seeds (0 .. max_seeds - 1, stopping at the first missing one) of
     ``cfg`` at ``steps`` in the run store ``store`` (or ``records``), with the label-free
-    baselines each run scored on the same samples (its ``baseline/*`` counts); None when
+    baselines each run scored on the same samples (``baseline_prefixes``); None when
     seed 0 has not finished. ValueError naming the file when a finished run's counts are
     missing or bad."""
     seeds, miou, minutes, counts = [], [], [], []
     baselines: dict[str, list[np.ndarray]] = {}
     sequences: list[str] = []
+    classes: list[str] = []
     scored = np.zeros(0, bool)
     for seed in range(max_seeds):
         run_cfg = at_budget(cfg, steps, seed)
@@ -144,17 +155,17 @@ def read_rung(
         found = prefix_counts(data, PREFIX)
         if found is None:
             raise ValueError(f"{path}: no '{PREFIX}' counts (needed by the ladder)")
-        _, seqs, c, _ = found  # c: (n, 3, C)
+        names, seqs, c, _ = found  # c: (n, 3, C)
         if not seeds:
-            sequences = seqs
+            sequences, classes = seqs, list(names)
             true_cells = c[:, 0].sum(0) + c[:, 2].sum(0)
             scored = true_cells >= MIN_CELLS
-        elif seqs != sequences:
-            raise ValueError(f"{path}: other val sequences than seed 0's")
-        for prefix in (p for p in data if p.startswith("baseline/")):
+        elif seqs != sequences or list(names) != classes:
+            raise ValueError(f"{path}: other val sequences or classes than seed 0's")
+        for name, prefix in baseline_prefixes(cfg, data).items():
             base = prefix_counts(data, prefix)
             if base is not None and base[1] == sequences and base[2].shape == c.shape:
-                baselines.setdefault(prefix, []).append(base[2])
+                baselines.setdefault(name, []).append(base[2])
         seeds.append(seed)
         miou.append(100 * float(iou(c.sum(0))[scored].mean()))
         minutes.append((run.metrics() or {}).get("curve/train_minutes"))
@@ -162,10 +173,10 @@ def read_rung(
     if not seeds:
         return None
     every_seed = {k: v for k, v in baselines.items() if len(v) == len(seeds)}
-    return Rung(steps, seeds, miou, minutes, counts, sequences, scored, every_seed)
+    return Rung(steps, seeds, miou, minutes, counts, sequences, classes, scored, every_seed)
 
 
-def _value(counts: list[np.ndarray], scored: np.ndarray, seqs, seeds) -> Estimate:
+def mean_iou(counts: list[np.ndarray], scored: np.ndarray, seqs, seeds) -> Estimate:
     """Mean IoU (points) over the ``scored`` classes, mean over the seeds' per-sequence
     ``counts`` (each (n, 3, C)), with its replicates under the draws ``seqs`` and
     ``seeds``: two values under the same draws are paired."""
@@ -178,8 +189,8 @@ def versus_baselines(r: Rung) -> dict[str, Estimate]:
     its seeds), paired: the same draws of val sequences and seeds for both."""
     seqs = sequence_draws(r.sequences)
     seeds = seed_draws(len(r.seeds), f"baselines|{r.steps}")
-    mine = _value(r.counts, r.scored, seqs, seeds)
-    return {k: mine - _value(v, r.scored, seqs, seeds) for k, v in sorted(r.baselines.items())}
+    mine = mean_iou(r.counts, r.scored, seqs, seeds)
+    return {k: mine - mean_iou(v, r.scored, seqs, seeds) for k, v in sorted(r.baselines.items())}
 
 
 def difference(a: Rung, b: Rung, key: str) -> tuple[Estimate, int]:
@@ -194,7 +205,7 @@ def difference(a: Rung, b: Rung, key: str) -> tuple[Estimate, int]:
             "other val sequences or classes; they cannot be compared"
         )
     seqs, seeds = sequence_draws(a.sequences), seed_draws(n, key)
-    mine, theirs = (_value(r.counts[:n], a.scored, seqs, seeds) for r in (b, a))
+    mine, theirs = (mean_iou(r.counts[:n], a.scored, seqs, seeds) for r in (b, a))
     return mine - theirs, n
 
 

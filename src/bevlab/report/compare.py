@@ -1,0 +1,156 @@
+"""One job's finished runs, against its baselines and another job, paired.
+
+A job is its ``bevlab-train`` overrides (or a stage of its recipe); its runs are its
+finished seeds 0, 1, ... at its own budget, found as a budget ladder finds them
+(``ladder.read_rung``: the run store, else the exported records); nothing is trained here.
+Each value is a whole-val mean IoU (points) over the first seed's scored classes
+(``stats.MIN_CELLS``) and over their layout and object groups (``tables.OBJECTS``), the mean
+over the seeds, with its 90 % bootstrap interval over val sequences and seeds. A difference
+is paired: the same draws of val sequences and of seeds for both sides (seed k with seed k,
+on the seeds both have), so it is the number a finding rests on.
+
+``python -m bevlab.report.compare [--records DIR] [--stage NAME] [--minus OVERRIDES]
+[--minus-stage NAME] OVERRIDES...`` prints the job, the job minus each label-free baseline it
+scored on the same samples, and with ``--minus`` the other job and the difference.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig
+
+from bevlab import runs
+from bevlab.report.ladder import Rung, mean_iou, n_seeds, read_rung, stage_job
+from bevlab.report.stats import Estimate, seed_draws, sequence_draws
+from bevlab.report.tables import OBJECTS
+from bevlab.results import final_step
+
+GROUPS = ("mIoU", "layout", "objects")
+
+
+def job_rung(
+    cfg: DictConfig, records: Path | None = runs.RECORDS, stage: str | None = None
+) -> Rung:
+    """The finished seeds of ``cfg`` (or of its recipe's stage ``stage``) at its own budget,
+    in its run store or ``records``; ValueError naming the job's budget when none finished."""
+    if stage is not None:
+        cfg = stage_job(cfg, stage)
+    steps = final_step(cfg)
+    rung = read_rung(cfg, steps, runs.store_root(cfg), records)
+    if rung is None:
+        raise ValueError(f"compare: no finished seed 0 of the job at {steps} steps")
+    return rung
+
+
+def group_masks(rung: Rung) -> dict[str, np.ndarray]:
+    """Per group (``GROUPS``) the (classes,) mask of ``rung``'s scored classes in it."""
+    objects = np.array([c in OBJECTS for c in rung.classes])
+    return {"mIoU": rung.scored, "layout": rung.scored & ~objects, "objects": rung.scored & objects}
+
+
+def _groups(counts: list[np.ndarray], masks, seqs, seeds) -> dict[str, Estimate]:
+    return {g: mean_iou(counts, m, seqs, seeds) for g, m in masks.items() if m.any()}
+
+
+def values(rung: Rung) -> dict[str, Estimate]:
+    """The rung's mean IoU per group (points), over its seeds."""
+    seqs, seeds = sequence_draws(rung.sequences), seed_draws(len(rung.seeds), "compare")
+    return _groups(rung.counts, group_masks(rung), seqs, seeds)
+
+
+def minus_baselines(rung: Rung) -> dict[str, dict[str, Estimate]]:
+    """Per baseline (``baseline/<name>``) the rung minus it per group, paired: the baseline's
+    counts on the same samples under the same draws, over the rung's seeds."""
+    masks = group_masks(rung)
+    seqs, seeds = sequence_draws(rung.sequences), seed_draws(len(rung.seeds), "compare")
+    mine = _groups(rung.counts, masks, seqs, seeds)
+    out = {}
+    for name, counts in sorted(rung.baselines.items()):
+        theirs = _groups(counts, masks, seqs, seeds)
+        out[name] = {g: mine[g] - theirs[g] for g in mine}
+    return out
+
+
+def minus(a: Rung, b: Rung) -> tuple[dict[str, Estimate], int]:
+    """``a`` minus ``b`` per group (over ``a``'s scored classes) on their common seeds,
+    paired, and the number of those seeds. ValueError when they were evaluated on other
+    val sequences or classes."""
+    if a.sequences != b.sequences or a.classes != b.classes:
+        raise ValueError(
+            "compare: the two jobs were evaluated on other val sequences or classes; "
+            "they cannot be compared"
+        )
+    n = min(len(a.seeds), len(b.seeds))
+    masks = group_masks(a)
+    seqs, seeds = sequence_draws(a.sequences), seed_draws(n, "compare|minus")
+    mine, theirs = (_groups(r.counts[:n], masks, seqs, seeds) for r in (a, b))
+    return {g: mine[g] - theirs[g] for g in mine}, n
+
+
+def _cell(e: Estimate | None, signed: bool) -> str:
+    if e is None:
+        return ""
+    lo, hi = e.interval()
+    f = "+.2f" if signed else ".2f"
+    return f"{e.point:{f}} [{lo:{f}}, {hi:{f}}]"
+
+
+def _row(name: str, seeds: int, groups: dict[str, Estimate], signed: bool) -> str:
+    cells = " | ".join(_cell(groups.get(g), signed) for g in GROUPS)
+    return f"| {name} | {n_seeds(seeds)} | {cells} |"
+
+
+def lines(a: Rung, b: Rung | None = None) -> list[str]:
+    """A Markdown table: the job (its steps and seeds), minus each of its baselines, and
+    with ``b`` the other job and ``a`` minus ``b``; points, 90 % intervals in brackets."""
+    out = [
+        f"| {a.steps} steps (points, 90 % interval) | seeds | {' | '.join(GROUPS)} |",
+        "|---|---|---|---|---|",
+        _row("job", len(a.seeds), values(a), signed=False),
+    ]
+    for name, diff in minus_baselines(a).items():
+        out.append(_row(f"job minus {name}", len(a.seeds), diff, signed=True))
+    if b is not None:
+        out.append(_row(f"other ({b.steps} steps)", len(b.seeds), values(b), signed=False))
+        diff, n = minus(a, b)
+        out.append(_row("job minus other", n, diff, signed=True))
+    return out
+
+
+def main(argv=None) -> None:
+    from bevlab.sweep.trial import compose_train
+
+    p = argparse.ArgumentParser(
+        prog="python -m bevlab.report.compare",
+        description="a job's finished runs against its baselines and another job, paired",
+    )
+    p.add_argument("--records", type=Path, default=runs.RECORDS)
+    p.add_argument("--stage", help="compare this stage of the job's recipe (e.g. pretrain)")
+    p.add_argument(
+        "--minus",
+        metavar="OVERRIDES",
+        help="the other job's overrides in one argument ('' for the default job)",
+    )
+    p.add_argument("--minus-stage", help="this stage of the other job's recipe")
+    p.add_argument("overrides", nargs="*", help="the job's bevlab-train overrides")
+    a = p.parse_args(argv)
+
+    def rung(overrides: list[str], stage: str | None) -> Rung:
+        try:
+            return job_rung(compose_train(overrides), a.records, stage)
+        except ValueError as e:
+            raise SystemExit(f"bevlab-train {' '.join(overrides)}: {e}") from None
+
+    job = rung(a.overrides, a.stage)
+    other = None if a.minus is None else rung(a.minus.split(), a.minus_stage)
+    try:
+        print("\n".join(lines(job, other)))
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
+
+
+if __name__ == "__main__":
+    main()
