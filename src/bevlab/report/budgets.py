@@ -46,8 +46,8 @@ NUSCENES_5PCT = ("+experiment=nuscenes_5pct", "dataset=synthetic_nuscenes")
 # fine-tune ladder varies the fine-tuning of the pretraining of the rendbev budget. On 2
 # seeds fine-tuning's 1000 steps lost -0.52 to its 500 from the 2000-step pretraining, and
 # scratch's 2000 lose -1.09 to its 1000: both converged by the rule there (on 5 % of the
-# labels longer training overfits); from the 4000-step pretraining the fine-tune ladder has
-# no 1000-step rung yet, so ``verdict_lines`` says "not judged" until it does.
+# labels longer training overfits); from the 4000-step pretraining its 1000 steps lose -1.08
+# (-1.85..-0.31) to its 500 on 2 seeds: converged there too.
 QUICK: dict[str, Budget] = {
     "rendbev": Budget(4000, NUSCENES_5PCT, "pretrain"),
     "finetune": Budget(500, NUSCENES_5PCT),
