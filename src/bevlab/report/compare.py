@@ -23,7 +23,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from bevlab import runs
-from bevlab.report.ladder import Rung, mean_iou, n_seeds, read_rung, stage_job
+from bevlab.report.ladder import Rung, difference, mean_iou, n_seeds, read_rung, stage_job
 from bevlab.report.stats import Estimate, seed_draws, sequence_draws
 from bevlab.report.tables import OBJECTS
 from bevlab.results import final_step
@@ -55,39 +55,37 @@ def _groups(counts: list[np.ndarray], masks, seqs, seeds) -> dict[str, Estimate]
     return {g: mean_iou(counts, m, seqs, seeds) for g, m in masks.items() if m.any()}
 
 
+def _draws(rung: Rung) -> tuple[np.ndarray, np.ndarray]:
+    """The bootstrap draws of ``rung``'s val sequences and seeds that its values and its
+    baselines' share (so that the differences are paired)."""
+    return sequence_draws(rung.sequences), seed_draws(len(rung.seeds), "compare")
+
+
 def values(rung: Rung) -> dict[str, Estimate]:
     """The rung's mean IoU per group (points), over its seeds."""
-    seqs, seeds = sequence_draws(rung.sequences), seed_draws(len(rung.seeds), "compare")
-    return _groups(rung.counts, group_masks(rung), seqs, seeds)
+    return _groups(rung.counts, group_masks(rung), *_draws(rung))
 
 
 def minus_baselines(rung: Rung) -> dict[str, dict[str, Estimate]]:
     """Per baseline (``baseline/<name>``) the rung minus it per group, paired: the baseline's
     counts on the same samples under the same draws, over the rung's seeds."""
-    masks = group_masks(rung)
-    seqs, seeds = sequence_draws(rung.sequences), seed_draws(len(rung.seeds), "compare")
-    mine = _groups(rung.counts, masks, seqs, seeds)
-    out = {}
-    for name, counts in sorted(rung.baselines.items()):
-        theirs = _groups(counts, masks, seqs, seeds)
-        out[name] = {g: mine[g] - theirs[g] for g in mine}
-    return out
+    masks, draws = group_masks(rung), _draws(rung)
+    mine = _groups(rung.counts, masks, *draws)
+    return {
+        name: {g: mine[g] - theirs for g, theirs in _groups(counts, masks, *draws).items()}
+        for name, counts in sorted(rung.baselines.items())
+    }
 
 
 def minus(a: Rung, b: Rung) -> tuple[dict[str, Estimate], int]:
     """``a`` minus ``b`` per group (over ``a``'s scored classes) on their common seeds,
-    paired, and the number of those seeds. ValueError when they were evaluated on other
-    val sequences or classes."""
-    if a.sequences != b.sequences or a.classes != b.classes:
-        raise ValueError(
-            "compare: the two jobs were evaluated on other val sequences or classes; "
-            "they cannot be compared"
-        )
-    n = min(len(a.seeds), len(b.seeds))
-    masks = group_masks(a)
-    seqs, seeds = sequence_draws(a.sequences), seed_draws(n, "compare|minus")
-    mine, theirs = (_groups(r.counts[:n], masks, seqs, seeds) for r in (a, b))
-    return {g: mine[g] - theirs[g] for g in mine}, n
+    paired (``ladder.difference``, the same draws for every group), and the number of those
+    seeds. ValueError when they were evaluated on other val sequences or classes."""
+    out, n = {}, 0
+    for g, mask in group_masks(a).items():
+        if mask.any():
+            out[g], n = difference(b, a, "compare|minus", mask)
+    return out, n
 
 
 def _cell(e: Estimate | None, signed: bool) -> str:

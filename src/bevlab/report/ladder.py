@@ -193,19 +193,26 @@ def versus_baselines(r: Rung) -> dict[str, Estimate]:
     return {k: mine - mean_iou(v, r.scored, seqs, seeds) for k, v in sorted(r.baselines.items())}
 
 
-def difference(a: Rung, b: Rung, key: str) -> tuple[Estimate, int]:
-    """``b`` minus ``a`` (points, over ``a``'s scored classes) on their common seeds
-    (seed k with seed k), paired: the same bootstrap draws of val sequences and of seeds
-    (``key`` names the pair) for both; and the number of seeds. ValueError when they were
-    evaluated on other val sequences or classes."""
+def difference(
+    a: Rung, b: Rung, key: str, classes: np.ndarray | None = None
+) -> tuple[Estimate, int]:
+    """``b`` minus ``a`` (points, over the (C,) mask ``classes``, default ``a``'s scored
+    classes) on their common seeds (seed k with seed k), paired: the same bootstrap draws of
+    val sequences and of seeds (``key`` names the pair) for both; and the number of seeds.
+    ValueError when they were evaluated on other val sequences or classes."""
     n = min(len(a.seeds), len(b.seeds))
-    if a.sequences != b.sequences or a.counts[0].shape != b.counts[0].shape:
+    if (
+        a.sequences != b.sequences
+        or a.classes != b.classes
+        or a.counts[0].shape != b.counts[0].shape
+    ):
         raise ValueError(
-            f"ladder: the runs at {a.steps} and {b.steps} steps were evaluated on "
+            f"the runs at {a.steps} and {b.steps} steps were evaluated on "
             "other val sequences or classes; they cannot be compared"
         )
+    mask = a.scored if classes is None else classes
     seqs, seeds = sequence_draws(a.sequences), seed_draws(n, key)
-    mine, theirs = (mean_iou(r.counts[:n], a.scored, seqs, seeds) for r in (b, a))
+    mine, theirs = (mean_iou(r.counts[:n], mask, seqs, seeds) for r in (b, a))
     return mine - theirs, n
 
 
