@@ -92,3 +92,18 @@ def test_the_command_names_the_job_it_did_not_find(tmp_path):
         compare.main(
             ["--records", str(tmp_path), "trainer.max_steps=7", f"paths.output_dir={tmp_path}"]
         )
+
+
+def test_one_seeds_rows_alone(tmp_path):
+    a, b = _job(tmp_path, "a"), _job(tmp_path, "b")
+    for seed in (0, 1):
+        _run(a, seed, 0.50 + 0.01 * seed, 0.20, ipm=(0.30, 0.10))
+        _run(b, seed, 0.40 + 0.03 * seed, 0.20)
+    ra, rb = (compare.only_seeds(compare.job_rung(j, records=None), [1]) for j in (a, b))
+    assert ra.seeds == [1] and len(ra.counts) == len(ra.baselines["baseline/IPM"]) == 1
+    assert compare.values(ra)["layout"].point == pytest.approx(51.0)
+    assert compare.minus_baselines(ra)["baseline/IPM"]["layout"].point == pytest.approx(21.0)
+    diff, n = compare.minus(ra, rb)
+    assert n == 1 and diff["layout"].point == pytest.approx(8.0)  # seed 1's 51 minus its 43
+    with pytest.raises(ValueError, match=r"seeds \[2\] have not finished \(finished: \[0, 1\]\)"):
+        compare.only_seeds(compare.job_rung(a, records=None), [2])

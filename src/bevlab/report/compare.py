@@ -10,13 +10,15 @@ is paired: the same draws of val sequences and of seeds for both sides (seed k w
 on the seeds both have), so it is the number a finding rests on.
 
 ``python -m bevlab.report.compare [--records DIR] [--stage NAME] [--minus OVERRIDES]
-[--minus-stage NAME] OVERRIDES...`` prints the job, the job minus each label-free baseline it
-scored on the same samples, and with ``--minus`` the other job and the difference.
+[--minus-stage NAME] [--seeds K[,K...]] OVERRIDES...`` prints the job, the job minus each
+label-free baseline it scored on the same samples, and with ``--minus`` the other job and
+the difference; ``--seeds`` keeps only those seeds of both jobs (one seed's row alone).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +45,23 @@ def job_rung(
     if rung is None:
         raise ValueError(f"compare: no finished seed 0 of the job at {steps} steps")
     return rung
+
+
+def only_seeds(rung: Rung, seeds: list[int]) -> Rung:
+    """``rung`` with only its ``seeds`` (in that order); ValueError naming the seeds that
+    have not finished."""
+    missing = [k for k in seeds if k not in rung.seeds]
+    if missing:
+        raise ValueError(f"seeds {missing} have not finished (finished: {rung.seeds})")
+    at = [rung.seeds.index(k) for k in seeds]
+    return dataclasses.replace(
+        rung,
+        seeds=list(seeds),
+        miou=[rung.miou[i] for i in at],
+        minutes=[rung.minutes[i] for i in at],
+        counts=[rung.counts[i] for i in at],
+        baselines={k: [v[i] for i in at] for k, v in rung.baselines.items()},
+    )
 
 
 def group_masks(rung: Rung) -> dict[str, np.ndarray]:
@@ -118,6 +137,13 @@ def lines(a: Rung, b: Rung | None = None) -> list[str]:
     return out
 
 
+def _seed_list(text: str) -> list[int]:
+    try:
+        return [int(k) for k in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seeds like 1 or 0,2, got '{text}'") from None
+
+
 def main(argv=None) -> None:
     from bevlab.sweep.trial import compose_train
 
@@ -133,12 +159,18 @@ def main(argv=None) -> None:
         help="the other job's overrides in one argument ('' for the default job)",
     )
     p.add_argument("--minus-stage", help="this stage of the other job's recipe")
+    p.add_argument(
+        "--seeds",
+        type=_seed_list,
+        help="only these seeds of both jobs, e.g. 1 or 0,2 (default: all)",
+    )
     p.add_argument("overrides", nargs="*", help="the job's bevlab-train overrides")
     a = p.parse_args(argv)
 
     def rung(overrides: list[str], stage: str | None) -> Rung:
         try:
-            return job_rung(compose_train(overrides), a.records, stage)
+            found = job_rung(compose_train(overrides), a.records, stage)
+            return found if a.seeds is None else only_seeds(found, a.seeds)
         except ValueError as e:
             raise SystemExit(f"bevlab-train {' '.join(overrides)}: {e}") from None
 
