@@ -152,8 +152,7 @@ def verdict_lines(budgets: Budgets = QUICK, records: Path | None = runs.RECORDS)
             if b.stage is not None:
                 cfg = stage_job(cfg, b.stage)
             ladder = Ladder.of(at_budget(cfg, b.steps, 0), records=records)
-            step = ladder.step_from(b.steps)
-            below = next((s for s in ladder.steps if s.upper.steps == b.steps), None)
+            step, below = ladder.step_from(b.steps), ladder.step_to(b.steps)
             if step is not None:
                 gain, verdict = _gain(step), step.reason
             elif below is not None:  # what the rung below says: why the budget is this long

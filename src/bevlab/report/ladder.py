@@ -261,6 +261,9 @@ class Ladder:
     def step_from(self, steps: int) -> Step | None:
         return next((s for s in self.steps if s.lower.steps == steps), None)
 
+    def step_to(self, steps: int) -> Step | None:
+        return next((s for s in self.steps if s.upper.steps == steps), None)
+
     def converged_budget(self) -> int | None:
         """The least converged budget, or None."""
         return next((s.lower.steps for s in self.steps if s.converged), None)
