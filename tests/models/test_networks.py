@@ -119,6 +119,25 @@ def test_candidate_quick_networks_change_only_what_they_name(candidate, layers):
     assert all(c.weight.grad.abs().sum() > 0 for c in convs)
 
 
+@pytest.mark.parametrize(
+    "candidate, z_bins, refine", [("skyeye_refine1", 8, 1), ("skyeye_z4", 4, 2)]
+)
+def test_candidate_quick_skyeyes_change_only_what_they_name(candidate, z_bins, refine):
+    """conf/net's SkyEye candidates (issue 38): the voxel grid's height bins and the number
+    of 3x3x3 refinement convolutions; each maps an image to the grid and trains."""
+    ref, grid = _model("skyeye")
+    m, _ = _model("skyeye", f"+net={candidate}")
+    assert (ref.view_transformer.z_bins, len(ref.view_transformer.refine)) == (8, 2)
+    assert (m.view_transformer.z_bins, len(m.view_transformer.refine)) == (z_bins, refine)
+    assert len(m.view_transformer.voxels) * 8 == len(ref.view_transformer.voxels) * z_bins
+    K = intrinsics_from_hfov(70.0, 96, 48).expand(2, 3, 3)
+    T = CameraMount(height=1.5).T_bev_cam().expand(2, 4, 4)
+    out = m(torch.rand(2, 3, 48, 96), K, T)
+    assert out.shape == (2, 14, *grid.shape)
+    out.square().mean().backward()
+    assert all(p.grad.abs().sum() > 0 for p in m.view_transformer.refine.parameters())
+
+
 def test_unknown_compression_names_the_key():
     with pytest.raises(ValueError, match="model.decoder.compress"):
         _model("simple_bev", "model.decoder.compress=conv5x5")

@@ -22,8 +22,10 @@ CANDIDATES = {  # name: training overrides on top of profile=quick (the default 
     "c1x1_c3x3": ["+net=c1x1_c3x3"],
     "c1x1_sum_ch32": ["+net=c1x1_sum_ch32"],
     # not a candidate: the network of most of the quick matrix's runs (100 of 116), timed
-    # on the same batch for the matrix's plan
+    # on the same batch for the matrix's plan; then its own candidates (conf/net/skyeye_*)
     "skyeye": ["model=skyeye"],
+    "skyeye_refine1": ["model=skyeye", "+net=skyeye_refine1"],
+    "skyeye_z4": ["model=skyeye", "+net=skyeye_z4"],
 }
 
 

@@ -16,10 +16,10 @@ view_transformer:
   _target_: bevlab.models.depth_lifting.DepthWeightedLifting
   _partial_: true
   channels: ${net.voxel_channels}
-  z_bins: 8
+  z_bins: ${oc.select:net.z_bins,8}                  # height bins of the voxel grid
   depth_bins: 48
   depth_range: null           # [near, far] metres; null: from the BEV grid
-  conv3d_layers: 2
+  conv3d_layers: ${oc.select:net.conv3d_layers,2}    # 3x3x3 refinement convolutions
   frame: gravity              # gravity | camera
   voxel_resolution: ${oc.select:dataset.voxel_resolution,null}  # m; null: the BEV cell
 decoder:
