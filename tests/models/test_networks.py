@@ -91,6 +91,15 @@ def test_unknown_backbone_names_the_key():
         ImageEncoder("resnet19")
 
 
+def _map_and_backward(m, grid):
+    """Map two images to ``grid`` (the nuScenes-like world's 14 classes) and backpropagate."""
+    K = intrinsics_from_hfov(70.0, 96, 48).expand(2, 3, 3)
+    T = CameraMount(height=1.5).T_bev_cam().expand(2, 4, 4)
+    out = m(torch.rand(2, 3, 48, 96), K, T)
+    assert out.shape == (2, 14, *grid.shape)
+    out.square().mean().backward()
+
+
 @pytest.mark.parametrize(
     "candidate, layers",
     [
@@ -111,11 +120,7 @@ def test_candidate_quick_networks_change_only_what_they_name(candidate, layers):
     ]
     assert m.encoder.merge == ("sum" if candidate.endswith("ch32") else "concat")
     assert m.encoder.out_channels == (32 if candidate.endswith("ch32") else 16)
-    K = intrinsics_from_hfov(70.0, 96, 48).expand(2, 3, 3)
-    T = CameraMount(height=1.5).T_bev_cam().expand(2, 4, 4)
-    out = m(torch.rand(2, 3, 48, 96), K, T)
-    assert out.shape == (2, 14, *grid.shape)
-    out.square().mean().backward()
+    _map_and_backward(m, grid)
     assert all(c.weight.grad.abs().sum() > 0 for c in convs)
 
 
@@ -130,11 +135,7 @@ def test_candidate_quick_skyeyes_change_only_what_they_name(candidate, z_bins, r
     assert (ref.view_transformer.z_bins, len(ref.view_transformer.refine)) == (8, 2)
     assert (m.view_transformer.z_bins, len(m.view_transformer.refine)) == (z_bins, refine)
     assert len(m.view_transformer.voxels) * 8 == len(ref.view_transformer.voxels) * z_bins
-    K = intrinsics_from_hfov(70.0, 96, 48).expand(2, 3, 3)
-    T = CameraMount(height=1.5).T_bev_cam().expand(2, 4, 4)
-    out = m(torch.rand(2, 3, 48, 96), K, T)
-    assert out.shape == (2, 14, *grid.shape)
-    out.square().mean().backward()
+    _map_and_backward(m, grid)
     assert all(p.grad.abs().sum() > 0 for p in m.view_transformer.refine.parameters())
 
 
