@@ -103,6 +103,29 @@ def test_an_unfinished_run_is_not_exported(tmp_path):
     assert runs.main(["export", str(run.path), "--to", str(tmp_path / "records")]) == 2
 
 
+def test_export_keeps_a_record_with_another_result_and_replaces_a_broken_one(tmp_path, caplog):
+    cfg = smoke_config(tmp_path)
+    run = runs.Run.of(cfg)
+    run.save_config()
+    (run.path / "metrics.json").write_text(json.dumps({"step": 4, "val/mIoU": 0.1}))
+    records = tmp_path / "records"
+    record = records / run.key
+    record.mkdir(parents=True)
+    (record / "config.yaml").write_bytes((run.path / "config.yaml").read_bytes())
+    committed = json.dumps({"step": 4, "val/mIoU": 0.2})
+    (record / "metrics.json").write_text(committed)
+    with caplog.at_level("WARNING"):
+        run.export(records)
+    assert (record / "metrics.json").read_text() == committed
+    assert "record kept, its result differs" in caplog.text
+    (record / "metrics.json").write_text(json.dumps({"step": 4, "val/mIoU": 0.1, "wall": 9}))
+    run.export(records)  # the same result: copied again
+    assert "wall" not in json.loads((record / "metrics.json").read_text())
+    (record / "metrics.json").write_text('{"step": 4, "val/mIoU": ')  # torn: replaced
+    run.export(records)
+    assert json.loads((record / "metrics.json").read_text())["val/mIoU"] == 0.1
+
+
 def _pretraining(*overrides: str):
     recipe = compose_train(
         ["+experiment=nuscenes_5pct", "dataset=synthetic_nuscenes", "profile=smoke", *overrides]

@@ -132,10 +132,18 @@ class Run:
         where = self.finished_dir()
         return None if where is None else read_metrics(where / "metrics.json")
 
+    def _other_record_in(self, out: Path) -> bool:
+        """Whether ``out`` holds a record with a result of its own, other than this run's
+        (a committed record is not replaced by a retrained or resumed copy of the run)."""
+        if out.resolve() == self.path.resolve() or self.problem(out) is not None:
+            return False
+        return _scores(out / "metrics.json") != _scores(self.path / "metrics.json")
+
     def export(self, records: Path | None = None) -> Path:
         """Copy the finished run's ``RECORD_FILES`` (and its own stages') to
         ``<records>/<run key>/``, and export the shared stages it names in
-        ``stages.json``; returns the record's folder."""
+        ``stages.json``; returns the record's folder. A record there with another result
+        is kept (a warning names it); one without a result is replaced."""
         records = records or self.records
         if records is None:
             raise ValueError(f"{self.path}: not exported, no records folder given")
@@ -143,11 +151,20 @@ class Run:
         if problem is not None:
             raise ValueError(f"{self.path}: not exported, the run has no result ({problem})")
         out = records / self.path.name
-        _copy_records(self.path, out)
+        kept = self._other_record_in(out)
+        if kept:
+            log.warning(
+                "%s: record kept, its result differs from %s's (remove the folder to replace it)",
+                out,
+                self.path,
+            )
+        else:
+            _copy_records(self.path, out)
         for name, rel in read_stages(self.path).items():
             src = self.path.parent / rel
             if rel.startswith(f"{self.path.name}/"):
-                _copy_records(src, records / rel)
+                if not kept:
+                    _copy_records(src, records / rel)
             elif (src / "config.yaml").is_file() and src.parent == self.path.parent:
                 Run.at(src).export(records)
             else:
@@ -169,6 +186,11 @@ def stage_dir(run_dir: Path, stage: str) -> Path | None:
     (or its records), or None."""
     rel = read_stages(run_dir).get(stage)
     return None if rel is None else Path(run_dir).parent / rel
+
+
+def _scores(metrics_file: Path) -> dict:
+    """The IoU entries of a ``metrics.json`` (its result, without wall time or machine)."""
+    return {k: v for k, v in json.loads(metrics_file.read_text()).items() if "IoU" in k}
 
 
 def _copy_records(src: Path, dst: Path) -> None:

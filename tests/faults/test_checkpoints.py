@@ -10,8 +10,10 @@ import sys
 import lightning as L
 import pytest
 import torch
+from torch.utils.data import DataLoader
 
 from bevlab import runs
+from bevlab.data.sampler import EpochShuffleSampler
 from bevlab.jobs import train
 from bevlab.lit.checkpointing import AtomicCheckpointIO
 from tests.helpers import smoke_cache, smoke_config
@@ -66,13 +68,15 @@ def test_finetune_starts_from_the_final_pretraining_step(tmp_path):
 
 
 def test_a_mid_epoch_resume_reproduces_the_uninterrupted_run(tmp_path):
-    # smoke: 8 training samples, batch 2 -> 4 steps an epoch; checkpoints every 2 steps
-    over = ["trainer.max_steps=8"]
+    # smoke: 8 training samples, batch 2 -> 4 steps an epoch; checkpoints every 2 steps;
+    # one data worker and a resume in the second epoch (a worker draws its indices
+    # before Lightning sets the epoch: test_a_resumed_sampler_...)
+    over = ["trainer.max_steps=8", "data.num_workers=1"]
     ref = train(_cfg(tmp_path, over), tmp_path / "ref")
     run = tmp_path / "crashed"
     with pytest.raises(RuntimeError, match="injected crash"):
-        train(_cfg(tmp_path, over), run, callbacks=[Crash(at=3)])
-    assert _step(run / "checkpoints" / "last.ckpt") == 2  # mid-epoch
+        train(_cfg(tmp_path, over), run, callbacks=[Crash(at=7)])
+    assert _step(run / "checkpoints" / "last.ckpt") == 6  # mid-epoch, epoch 1
     resumed = train(_cfg(tmp_path, over), run)
     assert resumed["step"] == 8
     for k in ("val/mIoU", "val/IoU/drivable_area", "val/IoU/car", "val/IoU/walkway"):
@@ -81,6 +85,22 @@ def test_a_mid_epoch_resume_reproduces_the_uninterrupted_run(tmp_path):
     b = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)
     for k, v in a["state_dict"].items():
         assert torch.equal(v, b["state_dict"][k]), k
+
+
+@pytest.mark.parametrize("consumed", [4, 8])  # mid-epoch; the epoch finished
+def test_a_resumed_sampler_starts_where_training_stopped_with_a_data_worker(consumed):
+    # Lightning makes a resumed run's first iterator, then sets the epoch; a worker's
+    # iterator has drawn its first indices by then
+    sampler = EpochShuffleSampler(8, seed=3)
+    sampler.resume(1, consumed, per_epoch=8)
+    loader = DataLoader(
+        range(8), batch_size=2, sampler=sampler, num_workers=1, persistent_workers=True
+    )
+    batches = iter(loader)
+    sampler.set_epoch(1 if consumed < 8 else 2)
+    got = torch.cat(list(batches)).tolist()
+    order = EpochShuffleSampler(8, seed=3).order
+    assert got == (order(1)[consumed:] if consumed < 8 else order(2))
 
 
 PAYLOAD = """

@@ -124,7 +124,7 @@ class BEVDataModule(L.LightningDataModule, abc.ABC):
     def train_dataloader(self) -> DataLoader:
         loader = self._loader(self.train_set, True)
         if self._resume_at is not None:
-            loader.sampler.resume(*self._resume_at)
+            loader.sampler.resume(*self._resume_at, per_epoch=len(loader) * self.batch_size)
         return loader
 
     def state_dict(self) -> dict:

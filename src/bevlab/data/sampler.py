@@ -4,7 +4,10 @@ Lightning calls ``set_epoch`` on samplers that have it; a run resumed at an epoc
 boundary therefore sees the same order as an uninterrupted one (a DataLoader's own
 generator would restart from its seed). A run resumed mid-epoch calls ``resume(epoch,
 consumed)`` first: that epoch's order then starts after its first ``consumed`` indices,
-so the remaining batches are the ones the uninterrupted run trained on.
+so the remaining batches are the ones the uninterrupted run trained on. ``resume`` also
+sets the epoch: Lightning makes a resumed run's first iterator before it calls
+``set_epoch``, and with data workers that iterator draws its indices at once (a stale
+epoch would replay epoch 0's order from its start).
 """
 
 from __future__ import annotations
@@ -21,9 +24,15 @@ class EpochShuffleSampler(Sampler[int]):
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch
 
-    def resume(self, epoch: int, consumed: int) -> None:
-        """Skip the first ``consumed`` indices of ``epoch``'s order (once)."""
-        self._resume = (int(epoch), int(consumed)) if consumed > 0 else None
+    def resume(self, epoch: int, consumed: int, per_epoch: int) -> None:
+        """Start at the index after the first ``consumed`` of ``epoch``'s order (once), an
+        epoch training on ``per_epoch`` indices; a finished epoch (``consumed >=
+        per_epoch``) resumes at the start of the next one."""
+        epoch, consumed = int(epoch), int(consumed)
+        if consumed >= per_epoch:
+            epoch, consumed = epoch + 1, 0
+        self.epoch = epoch
+        self._resume = (epoch, consumed) if consumed > 0 else None
 
     def order(self, epoch: int) -> list[int]:
         g = torch.Generator().manual_seed(self.seed * 1_000_003 + epoch)
