@@ -189,8 +189,9 @@ def stage_dir(run_dir: Path, stage: str) -> Path | None:
 
 
 def _scores(metrics_file: Path) -> dict:
-    """The IoU entries of a ``metrics.json`` (its result, without wall time or machine)."""
-    return {k: v for k, v in json.loads(metrics_file.read_text()).items() if "IoU" in k}
+    """The IoU entries of a checked ``metrics.json`` (its result, without wall time or
+    machine)."""
+    return {k: v for k, v in read_metrics(metrics_file).items() if "IoU" in k}
 
 
 def _copy_records(src: Path, dst: Path) -> None:

@@ -3,7 +3,7 @@
 Lightning calls ``set_epoch`` on samplers that have it; a run resumed at an epoch
 boundary therefore sees the same order as an uninterrupted one (a DataLoader's own
 generator would restart from its seed). A run resumed mid-epoch calls ``resume(epoch,
-consumed)`` first: that epoch's order then starts after its first ``consumed`` indices,
+consumed, per_epoch)`` first: that epoch's order then starts after its first ``consumed`` indices,
 so the remaining batches are the ones the uninterrupted run trained on. ``resume`` also
 sets the epoch: Lightning makes a resumed run's first iterator before it calls
 ``set_epoch``, and with data workers that iterator draws its indices at once (a stale
