@@ -57,16 +57,18 @@ NUSCENES_5PCT = ("+experiment=nuscenes_5pct", TWIN)
 # fine-tune ladder varies the fine-tuning of the pretraining of the rendbev budget. On 5 %
 # of the labels longer training overfits: on 2 seeds fine-tuning's 1000 steps lost -0.52 to
 # its 500 from the 2000-step pretraining and -1.08 (-1.85..-0.31) from the 4000-step one,
-# and scratch's 2000 lose -1.09 to its 1000: both converged by the rule. On 40 % of the
-# labels scratch climbs past 1000 (2000 gains +0.88 (+0.44..+1.31), 2 seeds): its budget
-# there is its longest rung on 2 seeds, 2000 (a 4000-step rung would say whether it is
-# converged). Fine-tuning has no 40 % ladder yet, so every fraction fine-tunes for the 5 %
+# and scratch's 2000 lose -1.09 to its 1000: both converged by the rule. On 20 % of the
+# labels scratch's 2000 gain +0.39 (-0.07..+0.87) over its 1000 on 2 seeds: converged at
+# 1000 by the rule. On 40 % of the labels scratch climbs past 1000 (2000 gains +0.88
+# (+0.44..+1.31), 2 seeds): its budget there is its longest rung on 2 seeds, 2000 (a
+# 4000-step rung would say whether it is converged). Fine-tuning has no 40 % ladder yet, so every fraction fine-tunes for the 5 %
 # budget (the verdict table says so).
 QUICK: Budgets = {
     "rendbev": (Budget(4000, NUSCENES_5PCT, "pretrain"),),
     "finetune": (Budget(500, NUSCENES_5PCT, fraction=0.05),),
     "supervised": (
         Budget(1000, ("+experiment=nuscenes_5pct_scratch", TWIN), fraction=0.05),
+        Budget(1000, ("+experiment=nuscenes_20pct_scratch", TWIN), fraction=0.2),
         Budget(2000, ("+experiment=nuscenes_40pct_scratch", TWIN), fraction=0.4),
     ),
     "density": (Budget(None, note="no ladder: a density field has no val IoU"),),
