@@ -4,11 +4,12 @@ training split (``check_training_split``) and the finished fit (``check_trained`
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from bevlab.config import check_integer
+from bevlab.config import CONF_DIR, check_integer
 from bevlab.data.datamodule import MODES
 from bevlab.jobs.job import Job, build_job
 
@@ -28,6 +29,7 @@ def check_job(cfg: DictConfig, *, untrained: bool = False, network: bool = True)
             f"model={group}: a non-learned baseline has nothing to train; "
             f"evaluate it with 'bevlab-eval model={group}'"
         )
+    check_net_keys(cfg)
     # the datamodule checks its own (data.batch_size, num_workers, max_val_samples,
     # curve_samples, the targets, the label fraction) when build_job builds it
     for key, least in (("trainer.max_steps", 1), ("trainer.ckpt_every", 1), ("seed", 0)):
@@ -71,6 +73,25 @@ def check_job(cfg: DictConfig, *, untrained: bool = False, network: bool = True)
                 f"loss= override)"
             )
     return job
+
+
+def check_net_keys(cfg: DictConfig) -> None:
+    """Every ``net`` key is one of the profile's widths (``conf/profile/<name>.yaml``'s
+    ``net``) or is read by the model config (an interpolation of ``net.<key>`` in
+    ``cfg.model``), so a ``+net=<candidate>`` or ``net.<key>=`` that the chosen model would
+    ignore (``+net=skyeye_z4`` on Simple-BEV) is an error naming the key, not a silent
+    copy of the model's own run."""
+    profile = CONF_DIR / "profile" / f"{OmegaConf.select(cfg, 'profile.name')}.yaml"
+    own = OmegaConf.select(OmegaConf.load(profile), "net") if profile.is_file() else None
+    widths = set(own or {})
+    read = set(re.findall(r"\bnet\.(\w+)", OmegaConf.to_yaml(cfg.model)))  # unresolved
+    unread = sorted(set(cfg.get("net") or {}) - widths - read)
+    if unread:
+        raise ValueError(
+            f"net.{unread[0]}: the chosen model config does not read it (it reads "
+            f"{', '.join(f'net.{k}' for k in sorted(read))}): a +net= group of another "
+            f"model (see its conf/net/*.yaml) or a misspelt key"
+        )
 
 
 def check_training_split(job: Job) -> None:
