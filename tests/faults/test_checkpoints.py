@@ -79,6 +79,7 @@ def test_a_mid_epoch_resume_reproduces_the_uninterrupted_run(tmp_path):
     assert _step(run / "checkpoints" / "last.ckpt") == 6  # mid-epoch, epoch 1
     resumed = train(_cfg(tmp_path, over), run)
     assert resumed["step"] == 8
+    assert resumed["resumed_at"] == [6] and "resumed_at" not in ref  # the record says so
     for k in ("val/mIoU", "val/IoU/drivable_area", "val/IoU/car", "val/IoU/walkway"):
         assert ref[k] == resumed[k], f"{k}: uninterrupted {ref[k]} vs resumed {resumed[k]}"
     a = torch.load(tmp_path / "ref" / "checkpoints" / "last.ckpt", weights_only=True)

@@ -44,6 +44,29 @@ def test_compute_profile_layout():
     assert [p["method"] for p in paper] == [r.method for r in tables.COMPUTE.rows]
 
 
+def test_compute_profile_says_when_a_runs_time_is_since_a_resume():
+    class Stored:  # what compute_values reads of a job: its metrics and batch size
+        cfg = OmegaConf.create({"data": {"batch_size": 8}})
+
+        def __init__(self, metrics):
+            self.m = metrics
+
+        def metrics(self):
+            return self.m
+
+    def times(extra):
+        jobs = {}
+        for r in (r for r in tables.COMPUTE.rows if r.run):
+            own = {"wall_time_s": 90.0, "peak_rss_mib": 2048.0, "epoch": 3, "step": 40}
+            jobs[r.run] = Stored({f"{r.prefix}/{k}": v for k, v in (own | extra).items()})
+        out = values.compute_values(tables.COMPUTE, jobs)
+        return [r["Time"] for r in out if r["source"] == "bevlab" and r["Time"]]
+
+    assert times({}) and not any("resume" in t for t in times({}))
+    resumed = times({"resumed_at": [10, 25]})
+    assert resumed and all(t.endswith("(since its resume at step 25)") for t in resumed)
+
+
 def test_class_columns_are_the_datasets_classes(tmp_path):
     for t in tables.TABLES:
         cfg = smoke_config(tmp_path, [f"dataset=synthetic_{t.dataset.removeprefix('synthetic_')}"])

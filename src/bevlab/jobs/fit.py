@@ -111,6 +111,7 @@ def reached_step(job: Job, trainer: L.Trainer, run_dir: Path) -> tuple[int, int]
         job.task.load_model_weights(str(last))
         ck = AtomicCheckpointIO().load_checkpoint(last)
         step, epoch = int(ck["global_step"]), int(ck["epoch"])
+        job.task.resumed_at = tuple(ck.get("resumed_at", ()))
     check_trained(step, job.trainers.max_steps, run_dir)
     return step, epoch
 
@@ -156,6 +157,8 @@ def train_stage(job: Job, run_dir: Path, callbacks: list | None = None) -> dict:
             "environment": environment(),
         }
     )
+    if task.resumed_at:  # wall time and peak RSS: this process's, since the last resume
+        metrics["resumed_at"] = list(task.resumed_at)
     if isinstance(task, BEVTask):
         metrics.update(nonfinite_skipped=task.nonfinite_skipped, class_weights=weights)
         if task.skipped_in_fit:  # data.on_error=skip: the bad samples training went without

@@ -104,15 +104,34 @@ class RandomStateInCheckpoint:
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["rng"] = {"torch": torch.get_rng_state(), "python": random.getstate()}
+        super().on_save_checkpoint(checkpoint)  # type: ignore[misc]
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         self._rng_to_restore = checkpoint.get("rng")
+        super().on_load_checkpoint(checkpoint)  # type: ignore[misc]
 
     def on_train_batch_start(self, batch, batch_idx: int) -> None:
         if self._rng_to_restore is not None:
             torch.set_rng_state(self._rng_to_restore["torch"])
             random.setstate(self._rng_to_restore["python"])
             self._rng_to_restore = None
+
+
+class ResumesInCheckpoint:
+    """LightningModule mixin: ``resumed_at``, the global steps at which the run was
+    resumed from its ``last.ckpt`` (one entry a resume, in order), travels with the
+    checkpoint, so the run's record says that its wall time and peak RSS are those of
+    the process since the last resume (``metrics.json``'s ``resumed_at``)."""
+
+    resumed_at: tuple[int, ...] = ()
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["resumed_at"] = list(self.resumed_at)
+        super().on_save_checkpoint(checkpoint)  # type: ignore[misc]
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        self.resumed_at = (*checkpoint.get("resumed_at", ()), int(checkpoint["global_step"]))
+        super().on_load_checkpoint(checkpoint)  # type: ignore[misc]
 
 
 class LastCheckpoint(L.Callback):

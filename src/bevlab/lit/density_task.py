@@ -28,7 +28,7 @@ from torchmetrics import MeanAbsolutePercentageError, MeanMetric, MeanSquaredErr
 from bevlab.data.collate import report_skipped
 from bevlab.formats.files import atomic_write_bytes
 from bevlab.geometry import normalise_pixels, pixel_grid
-from bevlab.lit.checkpointing import RandomStateInCheckpoint
+from bevlab.lit.checkpointing import RandomStateInCheckpoint, ResumesInCheckpoint
 from bevlab.lit.schedule import (
     OptimiserFactory,
     SchedulerFactory,
@@ -58,7 +58,7 @@ def upsample_strided(x: torch.Tensor, stride: int, height: int, width: int) -> t
     )
 
 
-class DensityFieldTask(RandomStateInCheckpoint, L.LightningModule):
+class DensityFieldTask(ResumesInCheckpoint, RandomStateInCheckpoint, L.LightningModule):
     def __init__(
         self,
         field: DensityField,

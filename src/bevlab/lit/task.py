@@ -21,7 +21,7 @@ from torch._dynamo.exc import BackendCompilerFailed
 from bevlab.data.batch import Batch
 from bevlab.data.collate import report_skipped
 from bevlab.data.label_space import LabelSpace
-from bevlab.lit.checkpointing import RandomStateInCheckpoint
+from bevlab.lit.checkpointing import RandomStateInCheckpoint, ResumesInCheckpoint
 from bevlab.lit.schedule import (
     OptimiserFactory,
     SchedulerFactory,
@@ -39,7 +39,7 @@ from bevlab.models.weights import load_prefixed_weights
 log = logging.getLogger(__name__)
 
 
-class BEVTask(RandomStateInCheckpoint, L.LightningModule):
+class BEVTask(ResumesInCheckpoint, RandomStateInCheckpoint, L.LightningModule):
     """The BEV network ``model`` on ``space`` (grid, classes, label kind) trained in
     ``mode``: with ``supervision`` (RendBEV: rendered into target views) or on BEV labels,
     by the weighted ``loss_terms``; ``flow_head`` (``+motion=flow``): a BEV flow on the

@@ -325,6 +325,7 @@ def compute_values(table: Table, jobs: dict[Run, Job]) -> list[dict[str, str]]:
             )
             continue
         pre = row.prefix
+        resumed = m.get(f"{pre}/resumed_at")  # wall time and peak: the last process's
         mem = m.get(f"{pre}/peak_gpu_mib")
         mem_text = (
             f"{mem / 1024:.2f} GB (GPU)"
@@ -337,7 +338,8 @@ def compute_values(table: Table, jobs: dict[Run, Job]) -> list[dict[str, str]]:
                 "source": "bevlab",
                 "Peak Mem.": mem_text,
                 "Epochs": f"{m[f'{pre}/epoch']} ({m[f'{pre}/step']} steps)",
-                "Time": format_duration(m[f"{pre}/wall_time_s"]),
+                "Time": format_duration(m[f"{pre}/wall_time_s"])
+                + (f" (since its resume at step {resumed[-1]})" if resumed else ""),
                 "BS": str(jobs[row.run].cfg.data.batch_size),
                 "status": "",
             }
