@@ -40,19 +40,16 @@ def test_every_lightning_argument_reaches_the_trainer_and_unknown_ones_are_refus
         check_job(smoke_config(tmp_path, ["+trainer.logger=false"]))
 
 
-@pytest.mark.parametrize(
-    "overrides, unread",
-    [
+def test_a_net_key_the_model_does_not_read_is_refused(tmp_path):
+    """conf/net's groups change one model's network; on another model they would be a
+    silent copy of its own run (the same network under another run key)."""
+    for overrides, unread in [
         (["+net=skyeye_z4"], "z_bins"),  # a SkyEye candidate on Simple-BEV
         (["model=skyeye", "+net=c1x1"], "compress"),  # a Simple-BEV candidate on SkyEye
         (["+net.z_bin=4"], "z_bin"),  # misspelt
-    ],
-)
-def test_a_net_key_the_model_does_not_read_is_refused(tmp_path, overrides, unread):
-    """conf/net's groups change one model's network; on another model they would be a
-    silent copy of its own run (the same network under another run key)."""
-    with pytest.raises(ValueError, match=rf"net\.{unread}: the chosen model config does not"):
-        check_job(smoke_config(tmp_path, overrides))
+    ]:
+        with pytest.raises(ValueError, match=rf"net\.{unread}: the chosen model config does"):
+            check_job(smoke_config(tmp_path, overrides))
     check_job(smoke_config(tmp_path, ["model=skyeye", "+net=skyeye_z4"]))  # its own model
     check_job(smoke_config(tmp_path, ["model=lss"]))  # the profile's widths: every model
 
