@@ -80,10 +80,12 @@ def check_net_keys(cfg: DictConfig) -> None:
     ``net``) or is read by the model config (an interpolation of ``net.<key>`` in
     ``cfg.model``), so a ``+net=<candidate>`` or ``net.<key>=`` that the chosen model would
     ignore (``+net=skyeye_z4`` on Simple-BEV) is an error naming the key, not a silent
-    copy of the model's own run."""
+    copy of the model's own run. A profile from outside ``conf/`` is not checked (its
+    widths are not known)."""
     profile = CONF_DIR / "profile" / f"{OmegaConf.select(cfg, 'profile.name')}.yaml"
-    own = OmegaConf.select(OmegaConf.load(profile), "net") if profile.is_file() else None
-    widths = set(own or {})
+    if not profile.is_file():
+        return
+    widths = set(OmegaConf.select(OmegaConf.load(profile), "net") or {})
     read = set(re.findall(r"\bnet\.(\w+)", OmegaConf.to_yaml(cfg.model)))  # unresolved
     unread = sorted(set(cfg.get("net") or {}) - widths - read)
     if unread:

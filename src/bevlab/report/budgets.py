@@ -61,8 +61,8 @@ NUSCENES_5PCT = ("+experiment=nuscenes_5pct", TWIN)
 # labels scratch's 2000 gain +0.39 (-0.07..+0.87) over its 1000 on 2 seeds: converged at
 # 1000 by the rule. On 40 % of the labels scratch climbs past 1000 (2000 gains +0.88
 # (+0.44..+1.31), 2 seeds): its budget there is its longest rung on 2 seeds, 2000 (a
-# 4000-step rung would say whether it is converged). Fine-tuning has no 40 % ladder yet, so every fraction fine-tunes for the 5 %
-# budget (the verdict table says so).
+# 4000-step rung would say whether it is converged). Fine-tuning has no 40 % ladder yet,
+# so every fraction fine-tunes for the 5 % budget (the verdict table says so).
 QUICK: Budgets = {
     "rendbev": (Budget(4000, NUSCENES_5PCT, "pretrain"),),
     "finetune": (Budget(500, NUSCENES_5PCT, fraction=0.05),),
