@@ -144,7 +144,7 @@ def test_a_candidate_reaches_the_reference_at_its_least_close_budget_on_two_seed
     far, near, _ = (ladder.reaches(r, value) for r in candidate.rungs)
     assert far[0].point == pytest.approx(-3.2) and far[1:] == (1, False)
     assert near[0].point == pytest.approx(-0.4) and near[1:] == (2, True)
-    (versus_ipm,) = ladder.versus_baselines(candidate.rungs[1]).values()
+    versus_ipm = ladder.minus_baselines(candidate.rungs[1])["baseline/IPM"]["mIoU"]
     assert versus_ipm.point == pytest.approx(100 * (np.mean(seqs) + 0.0005 - 0.002 - 0.35))
     text = "\n".join(ladder.against(candidate, reference))
     assert "its converged value (200 steps)" in text

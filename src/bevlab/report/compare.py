@@ -21,16 +21,22 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-import numpy as np
 from omegaconf import DictConfig
 
 from bevlab import runs
-from bevlab.report.ladder import Rung, difference, mean_iou, n_seeds, read_rung, stage_job
-from bevlab.report.stats import Estimate, seed_draws, sequence_draws
-from bevlab.report.tables import OBJECTS
+from bevlab.report.ladder import (
+    GROUPS,
+    Rung,
+    difference,
+    group_masks,
+    minus_baselines,
+    n_seeds,
+    read_rung,
+    stage_job,
+    values,
+)
+from bevlab.report.stats import Estimate
 from bevlab.results import final_step
-
-GROUPS = ("mIoU", "layout", "objects")
 
 
 def job_rung(
@@ -62,38 +68,6 @@ def only_seeds(rung: Rung, seeds: list[int]) -> Rung:
         counts=[rung.counts[i] for i in at],
         baselines={k: [v[i] for i in at] for k, v in rung.baselines.items()},
     )
-
-
-def group_masks(rung: Rung) -> dict[str, np.ndarray]:
-    """Per group (``GROUPS``) the (classes,) mask of ``rung``'s scored classes in it."""
-    objects = np.array([c in OBJECTS for c in rung.classes])
-    return {"mIoU": rung.scored, "layout": rung.scored & ~objects, "objects": rung.scored & objects}
-
-
-def _groups(counts: list[np.ndarray], masks, seqs, seeds) -> dict[str, Estimate]:
-    return {g: mean_iou(counts, m, seqs, seeds) for g, m in masks.items() if m.any()}
-
-
-def _draws(rung: Rung) -> tuple[np.ndarray, np.ndarray]:
-    """The bootstrap draws of ``rung``'s val sequences and seeds that its values and its
-    baselines' share (so that the differences are paired)."""
-    return sequence_draws(rung.sequences), seed_draws(len(rung.seeds), "compare")
-
-
-def values(rung: Rung) -> dict[str, Estimate]:
-    """The rung's mean IoU per group (points), over its seeds."""
-    return _groups(rung.counts, group_masks(rung), *_draws(rung))
-
-
-def minus_baselines(rung: Rung) -> dict[str, dict[str, Estimate]]:
-    """Per baseline (``baseline/<name>``) the rung minus it per group, paired: the baseline's
-    counts on the same samples under the same draws, over the rung's seeds."""
-    masks, draws = group_masks(rung), _draws(rung)
-    mine = _groups(rung.counts, masks, *draws)
-    return {
-        name: {g: mine[g] - theirs for g, theirs in _groups(counts, masks, *draws).items()}
-        for name, counts in sorted(rung.baselines.items())
-    }
 
 
 def minus(a: Rung, b: Rung) -> tuple[dict[str, Estimate], int]:

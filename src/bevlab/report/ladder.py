@@ -18,6 +18,11 @@ the same bootstrap draw of val sequences and of seeds for both rungs (``report.s
   ``WITHIN`` (0.5 points) of that value: its steps and training minutes
   (``curve/train_minutes``).
 
+A rung's *values* are its mean IoU over the scored classes and over their layout and object
+groups (``GROUPS``, ``tables.OBJECTS``); *minus a baseline* is the same under the same
+draws (``DRAWS``) with the baseline's counts on the same samples: ``report.compare`` prints
+both, and a candidate's signs are read from them.
+
 A candidate *reaches* a reference's converged value at the least budget whose paired
 difference from it is at least -``NEAR`` (0.5) points with the 90 % interval's lower end
 above ``FLOOR`` (-1 point), on ``SEEDS`` seeds (issue 38, item 4).
@@ -50,6 +55,7 @@ from bevlab.report.stats import (
     seed_draws,
     sequence_draws,
 )
+from bevlab.report.tables import OBJECTS
 from bevlab.results import budget_node, final_step
 
 GAIN = 0.5  # points: 2N gains less than this ...
@@ -184,13 +190,40 @@ def mean_iou(counts: list[np.ndarray], scored: np.ndarray, seqs, seeds) -> Estim
     return Estimate(float(point), 100 * iou_replicates(counts, seqs, seeds)[:, scored].mean(1))
 
 
-def versus_baselines(r: Rung) -> dict[str, Estimate]:
-    """The rung's method minus each of its baselines (points, its scored classes, mean over
-    its seeds), paired: the same draws of val sequences and seeds for both."""
-    seqs = sequence_draws(r.sequences)
-    seeds = seed_draws(len(r.seeds), f"baselines|{r.steps}")
-    mine = mean_iou(r.counts, r.scored, seqs, seeds)
-    return {k: mine - mean_iou(v, r.scored, seqs, seeds) for k, v in sorted(r.baselines.items())}
+GROUPS = ("mIoU", "layout", "objects")  # the scored classes, and those of each group
+DRAWS = "compare"  # names the draws a rung's values and its baselines' share (paired)
+
+
+def group_masks(rung: Rung) -> dict[str, np.ndarray]:
+    """Per group (``GROUPS``) the (classes,) mask of ``rung``'s scored classes in it."""
+    objects = np.array([c in OBJECTS for c in rung.classes])
+    return {"mIoU": rung.scored, "layout": rung.scored & ~objects, "objects": rung.scored & objects}
+
+
+def _groups(counts: list[np.ndarray], masks, seqs, seeds) -> dict[str, Estimate]:
+    return {g: mean_iou(counts, m, seqs, seeds) for g, m in masks.items() if m.any()}
+
+
+def _draws(rung: Rung) -> tuple[np.ndarray, np.ndarray]:
+    """The bootstrap draws of ``rung``'s val sequences and seeds that its values and its
+    baselines' share (so that the differences are paired)."""
+    return sequence_draws(rung.sequences), seed_draws(len(rung.seeds), DRAWS)
+
+
+def values(rung: Rung) -> dict[str, Estimate]:
+    """The rung's mean IoU per group (points), over its seeds."""
+    return _groups(rung.counts, group_masks(rung), *_draws(rung))
+
+
+def minus_baselines(rung: Rung) -> dict[str, dict[str, Estimate]]:
+    """Per baseline (``baseline/<name>``) the rung minus it per group, paired: the baseline's
+    counts on the same samples under the same draws, over the rung's seeds."""
+    masks, draws = group_masks(rung), _draws(rung)
+    mine = _groups(rung.counts, masks, *draws)
+    return {
+        name: {g: mine[g] - theirs for g, theirs in _groups(counts, masks, *draws).items()}
+        for name, counts in sorted(rung.baselines.items())
+    }
 
 
 def difference(
@@ -378,10 +411,12 @@ def against(candidate: Ladder, reference: Ladder) -> list[str]:
 
 def signs_kept(candidate: Rung, reference: Rung) -> dict[str, tuple[Estimate, Estimate, str]]:
     """Per baseline both rungs scored: the reference's and the candidate's method minus it
-    (``versus_baselines``), and whether the candidate keeps the reference's sign with an
+    (``minus_baselines``, over the scored classes), and whether the candidate keeps the reference's sign with an
     interval that excludes zero: "yes", "no", or "the reference's is inconclusive" (its
     interval holds zero: nothing to keep)."""
-    theirs, ours = versus_baselines(reference), versus_baselines(candidate)
+    theirs, ours = (
+        {k: v["mIoU"] for k, v in minus_baselines(r).items()} for r in (reference, candidate)
+    )
 
     def sign(e: Estimate) -> int:
         lo, hi = e.interval()
