@@ -41,6 +41,7 @@ def test_a_budget_is_converged_only_when_2n_gains_little_on_two_seeds(tmp_path):
     assert "time to accuracy (within 0.5): 100 steps, 2.0 training minutes" in "\n".join(
         lad.lines()
     )
+    assert lad.next_runs() == [] and "Next for the rule" not in "\n".join(lad.lines())
 
 
 def test_when_longer_runs_lose_the_converged_value_is_the_converged_budgets(tmp_path):
@@ -64,8 +65,12 @@ def test_one_seed_or_a_wide_interval_is_not_judged(tmp_path):
     cfg = _cfg(tmp_path)
     for steps in (100, 200):
         finished_run(cfg, steps, 0, [0.4, 0.5])
-    (step,) = ladder.Ladder.of(cfg).steps
+    lad = ladder.Ladder.of(cfg)
+    (step,) = lad.steps
     assert step.converged is None and "1 seed" in step.reason
+    # what judges the longest rung: its second seed and two seeds at twice its budget
+    assert lad.next_runs() == [(200, 1), (400, 0), (400, 1)]
+    assert "Next for the rule: 200 steps seed 1, 400 steps seed 0, 400 steps seed 1." in lad.lines()
     # two seeds, no mean gain, but sequences that disagree by +-3 points: upper end >= 1
     cfg2 = _cfg(tmp_path / "wide")
     for seed in (0, 1):
@@ -229,3 +234,22 @@ def test_a_recipe_stage_has_the_ladder_of_its_own_runs(tmp_path):
     recipe.stages = {"field": {"mode": "density"}, **recipe.stages}
     field, pretrain = ladder.stage_job(recipe, "field"), ladder.stage_job(recipe, "pretrain")
     assert pretrain.renderer.density.checkpoint == str(shared_checkpoint(field))
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["model=skyeye", "trainer.max_steps=1000", "seed=1"],
+        ["+experiment=nuscenes_40pct", "++stages.finetune.trainer.max_steps=500"],
+    ],
+)
+def test_the_next_runs_commands_train_the_rungs_the_ladder_reads(overrides):
+    """The ``bevlab-train`` arguments printed for a rung compose the run key the ladder
+    reads at that budget and seed (a recipe's last stage's own budget where it sets one)."""
+    from bevlab.config import config_hash
+    from bevlab.sweep.trial import compose_train
+
+    job = compose_train(overrides)
+    args = ladder.train_overrides(job, overrides, 2000, 0)
+    assert args[-1] == "seed=0" and sum(a.startswith("seed=") for a in args) == 1
+    assert config_hash(compose_train(args)) == config_hash(ladder.at_budget(job, 2000, 0))

@@ -30,7 +30,9 @@ above ``FLOOR`` (-1 point), on ``SEEDS`` seeds (issue 38, item 4).
 ``python -m bevlab.report.ladder [--records reports/runs] [--stage NAME] [--reference OVERRIDES]
 OVERRIDES...`` prints the ladder of the training job ``bevlab-train OVERRIDES...`` would run
 (or of its recipe's stage ``NAME``, e.g. the RendBEV pretraining) and, with a reference job
-('' for the default job), each rung's difference from its converged value.
+('' for the default job), each rung's difference from its converged value; until a budget is
+converged, the ``bevlab-train`` commands of the runs the rule needs next (``Ladder.next_runs``:
+the longest rung's seeds and its 2N rung's).
 """
 
 from __future__ import annotations
@@ -316,8 +318,18 @@ class Ladder:
             return None
         return next(r for r in self.rungs if r.mean >= best.mean - WITHIN), best.mean
 
+    def next_runs(self) -> list[tuple[int, int]]:
+        """The (steps, seed) runs that let the rule judge the longest rung N: N's seeds up to
+        ``SEEDS`` and those of 2N; none once a budget is converged. (Where N/2 -> N is not
+        judged on ``SEEDS`` seeds for a wide interval, N -> 2N can still judge N.)"""
+        if not self.rungs or self.converged_budget() is not None:
+            return []
+        top = self.rungs[-1]
+        have = [(top.steps, k) for k in range(len(top.seeds), SEEDS)]
+        return have + [(2 * top.steps, k) for k in range(SEEDS)]
+
     def lines(self) -> list[str]:
-        """The ladder as a Markdown table and its verdict."""
+        """The ladder as a Markdown table, its verdict, and the runs it needs next."""
         out = [
             "| steps | seeds | mean IoU (points) | training minutes | gain to 2N [90 %] | verdict |",
             "|---|---|---|---|---|---|",
@@ -343,6 +355,9 @@ class Ladder:
                 f"least converged budget on); time to accuracy (within {WITHIN}): {r.steps} "
                 f"steps, {mins} training minutes."
             )
+        if wanted := self.next_runs():
+            runs_ = ", ".join(f"{steps} steps seed {seed}" for steps, seed in wanted)
+            out.append(f"Next for the rule: {runs_}.")
         return out
 
 
@@ -446,6 +461,24 @@ def _fmt(e: Estimate) -> str:
     return f"{e.point:+.2f} [{lo:+.2f}, {hi:+.2f}]"
 
 
+def budget_override(cfg: DictConfig) -> str:
+    """The override key of ``cfg``'s budget (``results.budget_node``): its last stage's
+    ``++stages.<name>.trainer.max_steps``, else ``trainer.max_steps``."""
+    node, _ = budget_node(cfg)
+    if node is cfg.trainer or not cfg.get("stages"):
+        return "trainer.max_steps"
+    return f"++stages.{list(cfg.stages)[-1]}.trainer.max_steps"
+
+
+def train_overrides(cfg: DictConfig, overrides: list[str], steps: int, seed: int) -> list[str]:
+    """``overrides`` (those that compose ``cfg``) with the budget at ``steps`` and ``seed``
+    in place of theirs: the ``bevlab-train`` arguments of that rung's run."""
+    key = budget_override(cfg)
+    own = {key.lstrip("+"), "seed"}
+    kept = [o for o in overrides if o.split("=", 1)[0].lstrip("+") not in own]
+    return [*kept, f"{key}={steps}", f"seed={seed}"]
+
+
 def job_lines(cfg: DictConfig, records: Path | None = runs.RECORDS) -> list[str]:
     """A finished job's ladder (its run store and ``records``) for the end of its run, its
     time to accuracy included (``Ladder.lines``); one line saying why for a job without a
@@ -479,6 +512,10 @@ def main(argv=None) -> None:
 
     ladder = of(a.overrides, a.stage)
     print("\n".join(ladder.lines()))
+    if a.stage is None:
+        job = compose_train(a.overrides)
+        for steps, seed in ladder.next_runs():
+            print(f"  bevlab-train {' '.join(train_overrides(job, a.overrides, steps, seed))}")
     if a.reference is not None:
         print("\n" + "\n".join(against(ladder, of(a.reference.split()))))
 
