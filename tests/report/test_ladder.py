@@ -68,9 +68,14 @@ def test_one_seed_or_a_wide_interval_is_not_judged(tmp_path):
     lad = ladder.Ladder.of(cfg)
     (step,) = lad.steps
     assert step.converged is None and "1 seed" in step.reason
-    # what judges the longest rung: its second seed and two seeds at twice its budget
-    assert lad.next_runs() == [(200, 1), (400, 0), (400, 1)]
-    assert "Next for the rule: 200 steps seed 1, 400 steps seed 0, 400 steps seed 1." in lad.lines()
+    # what judges it: the second seed of both rungs
+    assert lad.next_runs() == [(100, 1), (200, 1)]
+    assert "Next for the rule: 100 steps seed 1, 200 steps seed 1." in lad.lines()
+    finished_run(cfg, 100, 1, [0.41, 0.51])
+    finished_run(cfg, 200, 1, [0.43, 0.53])  # +2 points on seed 1, +1 on the mean
+    lad = ladder.Ladder.of(cfg)
+    assert lad.steps[0].converged is False  # climbing: the longest rung's 2N on two seeds
+    assert lad.next_runs() == [(400, 0), (400, 1)]
     # two seeds, no mean gain, but sequences that disagree by +-3 points: upper end >= 1
     cfg2 = _cfg(tmp_path / "wide")
     for seed in (0, 1):

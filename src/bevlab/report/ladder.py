@@ -31,14 +31,14 @@ above ``FLOOR`` (-1 point), on ``SEEDS`` seeds (issue 38, item 4).
 OVERRIDES...`` prints the ladder of the training job ``bevlab-train OVERRIDES...`` would run
 (or of its recipe's stage ``NAME``, e.g. the RendBEV pretraining) and, with a reference job
 ('' for the default job), each rung's difference from its converged value; until a budget is
-converged, the ``bevlab-train`` commands of the runs the rule needs next (``Ladder.next_runs``:
-the longest rung's seeds and its 2N rung's).
+converged, the ``bevlab-train`` commands of the runs the rule needs next (``Ladder.next_runs``).
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import shlex
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -319,14 +319,18 @@ class Ladder:
         return next(r for r in self.rungs if r.mean >= best.mean - WITHIN), best.mean
 
     def next_runs(self) -> list[tuple[int, int]]:
-        """The (steps, seed) runs that let the rule judge the longest rung N: N's seeds up to
-        ``SEEDS`` and those of 2N; none once a budget is converged. (Where N/2 -> N is not
-        judged on ``SEEDS`` seeds for a wide interval, N -> 2N can still judge N.)"""
+        """The (steps, seed) runs the rule needs next, the cheapest verdict first; none once a
+        budget is converged: the missing seeds (up to ``SEEDS``) of the least N -> 2N not
+        judged for its seeds, else those of the longest rung N and of 2N. (An N -> 2N not
+        judged on ``SEEDS`` seeds, for a wide interval, is left to the rungs above it.)"""
         if not self.rungs or self.converged_budget() is not None:
             return []
-        top = self.rungs[-1]
-        have = [(top.steps, k) for k in range(len(top.seeds), SEEDS)]
-        return have + [(2 * top.steps, k) for k in range(SEEDS)]
+        short = next((s for s in self.steps if s.converged is None and s.seeds < SEEDS), None)
+        lower, upper = (short.lower, short.upper) if short else (self.rungs[-1], None)
+        wanted = [(lower.steps, k) for k in range(len(lower.seeds), SEEDS)]
+        if upper is None:
+            return wanted + [(2 * lower.steps, k) for k in range(SEEDS)]
+        return wanted + [(upper.steps, k) for k in range(len(upper.seeds), SEEDS)]
 
     def lines(self) -> list[str]:
         """The ladder as a Markdown table, its verdict, and the runs it needs next."""
@@ -515,7 +519,7 @@ def main(argv=None) -> None:
     if a.stage is None:
         job = compose_train(a.overrides)
         for steps, seed in ladder.next_runs():
-            print(f"  bevlab-train {' '.join(train_overrides(job, a.overrides, steps, seed))}")
+            print(f"  bevlab-train {shlex.join(train_overrides(job, a.overrides, steps, seed))}")
     if a.reference is not None:
         print("\n" + "\n".join(against(ladder, of(a.reference.split()))))
 
