@@ -430,9 +430,9 @@ def against(candidate: Ladder, reference: Ladder) -> list[str]:
 
 def signs_kept(candidate: Rung, reference: Rung) -> dict[str, tuple[Estimate, Estimate, str]]:
     """Per baseline both rungs scored: the reference's and the candidate's method minus it
-    (``minus_baselines``, over the scored classes), and whether the candidate keeps the reference's sign with an
-    interval that excludes zero: "yes", "no", or "the reference's is inconclusive" (its
-    interval holds zero: nothing to keep)."""
+    over the scored classes (``minus_baselines``), and whether the candidate keeps the
+    reference's sign with an interval that excludes zero: "yes", "no", or "the reference's
+    is inconclusive" (its interval holds zero: nothing to keep)."""
     theirs, ours = (
         {k: v["mIoU"] for k, v in minus_baselines(r).items()} for r in (reference, candidate)
     )
