@@ -469,7 +469,7 @@ def budget_override(cfg: DictConfig) -> str:
     """The override key of ``cfg``'s budget (``results.budget_node``): its last stage's
     ``++stages.<name>.trainer.max_steps``, else ``trainer.max_steps``."""
     node, _ = budget_node(cfg)
-    if node is cfg.trainer or not cfg.get("stages"):
+    if node is cfg.trainer:
         return "trainer.max_steps"
     return f"++stages.{list(cfg.stages)[-1]}.trainer.max_steps"
 
@@ -508,20 +508,21 @@ def main(argv=None) -> None:
     p.add_argument("overrides", nargs="*", help="the job's bevlab-train overrides")
     a = p.parse_args(argv)
 
-    def of(overrides: list[str], stage: str | None = None) -> Ladder:
-        found = Ladder.of(compose_train(overrides), records=a.records, stage=stage)
+    def of(cfg: DictConfig, overrides: list[str], stage: str | None = None) -> Ladder:
+        found = Ladder.of(cfg, records=a.records, stage=stage)
         if not found.rungs:
             raise SystemExit(f"no finished run of bevlab-train {' '.join(overrides)} at any budget")
         return found
 
-    ladder = of(a.overrides, a.stage)
+    job = compose_train(a.overrides)
+    ladder = of(job, a.overrides, a.stage)
     print("\n".join(ladder.lines()))
     if a.stage is None:
-        job = compose_train(a.overrides)
         for steps, seed in ladder.next_runs():
             print(f"  bevlab-train {shlex.join(train_overrides(job, a.overrides, steps, seed))}")
     if a.reference is not None:
-        print("\n" + "\n".join(against(ladder, of(a.reference.split()))))
+        ref = a.reference.split()
+        print("\n" + "\n".join(against(ladder, of(compose_train(ref), ref))))
 
 
 if __name__ == "__main__":
